@@ -1,0 +1,1 @@
+"""The everting-tube model: options, physics (written once), exact and smooth backends."""

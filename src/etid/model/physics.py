@@ -1,0 +1,268 @@
+"""The everting-tube physics, written once (seed equations cited beside each line).
+
+These functions are the single description of the model: forces, flows, volumes, pressures,
+thresholds and the accelerations of each mode. The exact hybrid simulator
+(:mod:`etid.model.exact`, compiled with numba) and the smooth CasADi model
+(:mod:`etid.model.smooth`) both call *these* functions; they differ only in how the named
+switching surfaces are resolved. Every non-smooth operation goes through one of four
+switching primitives, each told the scale of its argument:
+
+``ramp(x, scale)``       max(0, x)                 (exact)  | softplus  (smooth)
+``step(x, scale)``       1 if x ≥ 0 else 0         (exact)  | logistic  (smooth)
+``smax(a, b, scale)``    max(a, b)                 (exact)  | log-sum-exp (smooth)
+``interp(x, xs, ys)``    piecewise-linear table    (both; a B-spline in the smooth model)
+
+The primitives defined below are the exact ones; :func:`etid.model.backend.bind` rebinds
+them (and the functions calling them) for each backend, so nothing here is copied.
+
+Switching surfaces, by name (``SURFACES``): break-away and stuck (pressure or force
+thresholds, hysteresis, eqs. 19–20), slack (crumple length, eq. 21), end stop (drag max,
+eq. 16), threshold lock (crossover of the tapered thresholds), no-push (eversion force ≥ 0,
+eq. 6), stop decay (eq. 12) and the radius profile's edges.
+
+Units: SI throughout (m, s, Pa absolute unless named gauge, m³, mol, N, kg).
+"""
+
+from __future__ import annotations
+
+from math import pi
+
+# ---- radius-profile codes (ModelOptions.radius_profile) ----------------------------------------
+PROFILE_CONSTANT = 0
+PROFILE_BOX = 1
+PROFILE_CONSTRICT = 2
+PROFILE_GAP = 3
+PROFILE_RAMP = 4
+PROFILE_TABLE = 5
+PROFILE_CODES = {
+    "constant": PROFILE_CONSTANT,
+    "box": PROFILE_BOX,
+    "constrict": PROFILE_CONSTRICT,
+    "gap": PROFILE_GAP,
+    "ramp": PROFILE_RAMP,
+    "table": PROFILE_TABLE,
+}
+
+# ---- typical scales of the switching arguments (the smooth model's widths are multiples) ------
+SCALE_PRESSURE_PA = 100.0
+SCALE_FORCE_N = 0.05
+SCALE_LENGTH_M = 1.0e-3
+SCALE_SPEED_M_S = 1.0e-3
+SCALE_MASS_KG = 1.0e-6
+
+SURFACES = {
+    "break-away": "hysteresis: GROWING when the drive pressure (or F_ever) rises above P₂",
+    "stuck": "hysteresis: STUCK when the drive pressure (or F_ever) falls below P₁",
+    "slack": "state: SLACK while the crumple length exceeds its threshold",
+    "end stop": "max: drag force is the larger of viscous drag and the end-stop force",
+    "threshold lock": "latch: tapered thresholds freeze once they come within the lock band",
+    "no push": "ramp: the eversion force is never negative",
+    "stop decay": "ramp: the STUCK tip decelerates only while moving",
+    "radius profile": "steps: edges of box, gap and constrict profiles; kink of the ramp",
+}
+
+
+# ---- switching primitives (exact versions; rebound per backend) --------------------------------
+def ramp(x, scale):
+    """max(0, x)."""
+    return x if x > 0.0 else 0.0
+
+
+def step(x, scale):
+    """Heaviside: 1 where x ≥ 0, else 0."""
+    return 1.0 if x >= 0.0 else 0.0
+
+
+def smax(a, b, scale):
+    """max(a, b)."""
+    return a if a > b else b
+
+
+def interp(x, xs, ys):
+    """Piecewise-linear interpolation in the table (xs, ys), constant beyond its ends."""
+    n = len(xs)
+    if x <= xs[0]:
+        return ys[0]
+    if x >= xs[n - 1]:
+        return ys[n - 1]
+    i = 0
+    while xs[i + 1] < x:
+        i += 1
+    w = (x - xs[i]) / (xs[i + 1] - xs[i])
+    return ys[i] + w * (ys[i + 1] - ys[i])
+
+
+# ---- geometry ---------------------------------------------------------------------------------
+def radius(L, R0, Lmax, profile, L_table, R_table):
+    """Tube radius R(L) [m] of a profile (seed §6.1; profiles of the reference code).
+
+    box: 1.25 R₀ for 0.15 ≤ L < 0.30 m; gap: 0.25 R₀ for 0.15 ≤ L < 0.25 m; constrict: 0.5 R₀
+    for L > 0.20 m; ramp: R₀ + (L − 0.2)·0.5 R₀/(Lmax − 0.2) for L ≥ 0.2 m; table: interpolated.
+    """
+    if profile == PROFILE_BOX:
+        return R0 * (1.0 + 0.25 * (step(L - 0.15, SCALE_LENGTH_M) - step(L - 0.30, SCALE_LENGTH_M)))
+    if profile == PROFILE_GAP:
+        return R0 * (1.0 - 0.75 * (step(L - 0.15, SCALE_LENGTH_M) - step(L - 0.25, SCALE_LENGTH_M)))
+    if profile == PROFILE_CONSTRICT:
+        return R0 * (1.0 - 0.5 * (1.0 - step(0.20 - L, SCALE_LENGTH_M)))
+    if profile == PROFILE_RAMP:
+        return R0 + ramp(L - 0.2, SCALE_LENGTH_M) * 0.5 * R0 / (Lmax - 0.2)
+    if profile == PROFILE_TABLE:
+        return interp(L, L_table, R_table)
+    return R0
+
+
+def area(R):
+    """Tip face area A = πR² [m²] (eq. 2)."""
+    return pi * R * R
+
+
+def tube_volume_rate(A, L_dot):
+    """dV_et/dt = πR(L)²·L̇ [m³/s] (eqs. 4, 23): the tube volume grows as L advances."""
+    return A * L_dot
+
+
+def compartment_volumes(V_housing, V_et, supply_fraction, split_supply_line):
+    """(V_C1, V_C2) [m³] of the split: housing | tube (seed §6.2) or supply line | housing+tube."""
+    if split_supply_line:
+        return supply_fraction * V_housing, V_housing + V_et
+    return V_housing, V_et
+
+
+# ---- gas --------------------------------------------------------------------------------------
+def pressure(N, RT, V):
+    """Ideal gas P = N·RT/V [Pa absolute] (eqs. 5, 28, 29), isothermal."""
+    return N * RT / V
+
+
+def moles(P, RT, V):
+    """N = P·V/RT [mol] (initial conditions, section 2.1)."""
+    return P * V / RT
+
+
+def source_flow(P_source, P_C1, R_C1):
+    """Thevenin source flow into compartment 1 [m³/s] (eqs. 14, 30)."""
+    return (P_source - P_C1) / R_C1
+
+
+def link_flow(P_C1, P_C2, R_link):
+    """Flow from compartment 1 to 2 through the link resistance [m³/s] (eq. 31)."""
+    return (P_C1 - P_C2) / R_link
+
+
+def molar_rate(flow, moles_per_m3):
+    """Molar flow Ṅ = flow·ρ_n [mol/s] (eq. 15)."""
+    return flow * moles_per_m3
+
+
+def resistances(R_source, ratio, R_per_m, L, two_compartments, split):
+    """(R source→C1, R C1→C2) [Pa·s/m³].
+
+    split (reference): ratio·Rsource and (1 − ratio)·Rsource, Rsource alone for one compartment;
+    otherwise (seed §6.2, §7): Rsource and R_T(L) = ratio·Rsource + R_T'·L.
+    """
+    if split:
+        if two_compartments:
+            return ratio * R_source, (1.0 - ratio) * R_source
+        return R_source, R_source
+    return R_source, ratio * R_source + R_per_m * L
+
+
+# ---- forces on the tip ------------------------------------------------------------------------
+def eversion_force(P_drive, P_atm, A, gauge):
+    """F_ever = max(0, ½·P·A) [N] (eq. 6): half the pressure force (eversion kinematics), with
+    P gauge (reference) or absolute (seed)."""
+    P = P_drive - P_atm if gauge else P_drive
+    return ramp(0.5 * P * A, SCALE_FORCE_N)
+
+
+def brake_force(tau_coulomb, r_reel):
+    """Coulomb brake torque seen at the tube, F_C = τ_c/r [N] (eq. 7)."""
+    return tau_coulomb / r_reel
+
+
+def end_stop_force(L, L_max, exponent, P_source, P_atm, A, half_gauge):
+    """F_end = (L/Lmax)^n × scale [N] (eq. 17): scale Psource·A (seed) or ½(Psource − Patm)·A."""
+    scale = 0.5 * (P_source - P_atm) * A if half_gauge else P_source * A
+    return (L / L_max) ** exponent * scale
+
+
+def drag_force(L, L_dot, K_drag, K2_drag, F_end):
+    """F_D = max(2(K_D + L·K_2D)·L̇, F_end) [N] (eq. 16); material moves at 2L̇."""
+    return smax(2.0 * (K_drag + L * K2_drag) * L_dot, F_end, SCALE_FORCE_N)
+
+
+def inner_mass(L, mass_per_m, extra_m, floor_kg):
+    """Mass of inner tubing pulled through the tube, M_T = (L + extra)·m' [kg] (eq. 8)."""
+    return smax((L + extra_m) * mass_per_m, floor_kg, SCALE_MASS_KG)
+
+
+# ---- accelerations of each mode ---------------------------------------------------------------
+def accel_growing_taut(F_ever, F_drag, F_brake, M_T, J, r_reel, a_mass, b_inertia):
+    """GROWING and TAUT: L̈ = (F_ever − F_D − F_C)/(a·M_T + b·J/r²) (eq. 10)."""
+    return (F_ever - F_drag - F_brake) / (a_mass * M_T + b_inertia * J / (r_reel * r_reel))
+
+
+def accel_growing_slack(F_ever, F_drag, F_brake, M_T, c_mass, brake_when_slack):
+    """GROWING and SLACK: L̈ = (F_ever − F_D [− F_C])/(c·M_T) (eq. 8)."""
+    F = F_ever - F_drag - F_brake if brake_when_slack else F_ever - F_drag
+    return F / (c_mass * M_T)
+
+
+def accel_stuck(alpha, L_dot):
+    """STUCK: L̈ = −max(0, α·L̇) (eq. 12): the tip coasts to rest with time constant 1/α."""
+    return -ramp(alpha * L_dot, SCALE_SPEED_M_S * alpha)
+
+
+def reel_brake_accel(tau_coulomb, J, theta_dot):
+    """Reel run-down under its brake while not driven by the tube, θ̈ = −τ_c/J (eqs. 9, 13)
+    while θ̇ > 0."""
+    return -tau_coulomb / J * step(theta_dot - 1.0e-12, SCALE_SPEED_M_S)
+
+
+def reel_rate_taut(L_dot, payout_ratio, r_reel):
+    """TAUT kinematics: θ̇ = payout·L̇/r (eq. 11)."""
+    return payout_ratio * L_dot / r_reel
+
+
+def crumple_excess(theta, L, r_reel, payout_ratio):
+    """r·θ − payout·L [m]: material paid out by the reel but not yet everted (eq. 18 before
+    max(0, ·))."""
+    return r_reel * theta - payout_ratio * L
+
+
+def crumple_length(theta, L, r_reel, payout_ratio):
+    """Crumple length L_c = max(0, rθ − payout·L) [m] (eq. 18)."""
+    return ramp(crumple_excess(theta, L, r_reel, payout_ratio), SCALE_LENGTH_M)
+
+
+# ---- switching thresholds ---------------------------------------------------------------------
+def pressure_thresholds(L, L0, PBA_static, PHalt_dyn, taper, lock_fraction):
+    """(P_breakaway, P_stuck) [Pa] at length L (eq. 19 with the threshold taper).
+
+    P₂ = PBA_static − taper·L and P₁ = PHalt_dyn + taper·L converge as the tube grows. With a
+    lock fraction f > 0 both freeze at mean·(1 ± f/2) once they come closer than f·mean (the
+    reference code's crossover lock). Because L never decreases and taper ≥ 0, the latch is a
+    function of L: locked once the gap d(L) = P₂ − P₁ has fallen below f·mean, provided it did
+    not start below −f·mean (thresholds that start crossed are used as given).
+    """
+    P_ba = PBA_static - taper * L
+    P_st = PHalt_dyn + taper * L
+    if lock_fraction <= 0.0:
+        return P_ba, P_st
+    mid = 0.5 * (PBA_static + PHalt_dyn)
+    band = lock_fraction * mid
+    gap_now = P_ba - P_st
+    gap_start = (PBA_static - PHalt_dyn) - 2.0 * taper * L0
+    locked = step(band - gap_now, SCALE_PRESSURE_PA) * step(gap_start + band, SCALE_PRESSURE_PA)
+    P_ba_lock = (1.0 + 0.5 * lock_fraction) * mid
+    P_st_lock = (1.0 - 0.5 * lock_fraction) * mid
+    return (
+        P_ba + locked * (P_ba_lock - P_ba),
+        P_st + locked * (P_st_lock - P_st),
+    )
+
+
+def force_thresholds(L, F_halt0, F_break0, dF1dL):
+    """(F_breakaway, F_stuck) [N] of the force-switching alternative (eq. 20)."""
+    return F_break0 - 0.5 * dF1dL * L, F_halt0 + 0.5 * dF1dL * L

@@ -1,0 +1,312 @@
+"""Smooth model: the same physics in CasADi, with smoothed switching, for gradient-based fits.
+
+The hybrid model's switching surfaces are smoothed with one *sharpness* (widths are the
+physics module's ``SCALE_*`` constants times ``smoothing``; continuation lowers it):
+
+- GROWING/STUCK hysteresis becomes a continuous mode state g ∈ [0, 1] (1 = growing),
+  ``τ_g·ġ = σ((P − P₂)/w)·(1 − g) − σ((P₁ − P)/w)·g``. Between the thresholds both sigmoids
+  vanish and g holds its value: the hysteresis survives (a memoryless sigmoid would lose it).
+- ``max(0, x)`` → x·σ(x/w) (exactly 0 at 0, x far above, 0⁻ far below);
+  ``max(a, b)`` → b + (a − b)·σ((a − b)/w); steps → logistic σ(x/w).
+- TAUT/SLACK is blended by σ of the crumple excess (only when the reel is not frozen).
+- L̇ ≥ 0 (the exact simulator's clamp) becomes L̈ ← σ(L̇/w)·L̈ + (1 − σ(L̇/w))·max(0, L̈).
+
+States: L, L̇, N₁, (N₂), V_et, g, and θ, θ̇ when the reel is integrated (seed preset).
+All forces, flows, volumes and thresholds are those of :mod:`etid.model.physics`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from etid.constants import SPLIT_SUPPLY_LINE, SWITCH_FORCE
+from etid.model import physics
+from etid.model.backend import bind
+from etid.model.options import ModelOptions
+from etid.params import MODEL_NAMES
+
+
+def _sigmoid(x):
+    return 0.5 * (1.0 + ca.tanh(0.5 * x))
+
+
+def smooth_primitives(smoothing: float) -> dict:
+    """Smooth versions of the physics module's switching primitives."""
+    k = float(smoothing)
+
+    def ramp(x, scale):
+        return x * _sigmoid(x / (k * scale))
+
+    def step(x, scale):
+        return _sigmoid(x / (k * scale))
+
+    def smax(a, b, scale):
+        return b + ramp(a - b, scale)
+
+    def interp(x, xs, ys):
+        f = ca.interpolant("R_table", "linear", [np.asarray(xs, float)], np.asarray(ys, float))
+        return f(x)
+
+    return {"ramp": ramp, "step": step, "smax": smax, "interp": interp}
+
+
+@dataclass(frozen=True)
+class Smoothing:
+    """Sharpness of one continuation stage."""
+
+    smoothing: float = 1.0
+    """Width multiplier of every switching surface (1: pressure 100 Pa, force 0.05 N ...)."""
+    mode_time_constant_s: float = 2e-3
+    """τ_g of the mode state."""
+
+
+class SmoothModel:
+    """The CasADi right-hand side and sensor outputs of the model for given options.
+
+    >>> from etid.model.options import preset
+    >>> m = SmoothModel(preset("evtmod"))
+    >>> m.state_names
+    ('L', 'L_dot', 'N1', 'N2', 'V_et', 'g')
+    """
+
+    def __init__(self, options: ModelOptions) -> None:
+        self.options = options
+        two = options.compartments == 2
+        names = ["L", "L_dot", "N1"] + (["N2"] if two else []) + ["V_et", "g"]
+        if not options.reel_frozen_when_stuck:
+            names += ["theta", "theta_dot"]
+        self.state_names = tuple(names)
+        self.nx = len(names)
+        self.np = len(MODEL_NAMES)
+
+    def index(self, name: str) -> int:
+        return self.state_names.index(name)
+
+    # -- the physics, bound to smooth primitives ----------------------------------------------
+    def _algebra(self, x, p, ph):
+        o = self.options
+        P = {n: p[i] for i, n in enumerate(MODEL_NAMES)}
+        s = {n: x[i] for i, n in enumerate(self.state_names)}
+        two = o.compartments == 2
+        split_sup = o.split == SPLIT_SUPPLY_LINE
+        profile = physics.PROFILE_CODES[o.radius_profile]
+        L_tab, R_tab = o.radius_arrays()
+        L, L_dot, g = s["L"], s["L_dot"], s["g"]
+
+        V1, V2 = ph.compartment_volumes(P["Vhousing"], s["V_et"], P["Vsupply_fraction"], split_sup)
+        if two:
+            P1 = ph.pressure(s["N1"], P["RT"], V1)
+            P2 = ph.pressure(s["N2"], P["RT"], V2)
+            P_drive, P_sensor = P2, (P2 if split_sup else P1)
+        else:
+            P1 = ph.pressure(s["N1"], P["RT"], V1 + V2)
+            P2 = P1
+            P_drive = P_sensor = P1
+        R_now = ph.radius(L, P["ET_radius"], P["Lmax"], profile, L_tab, R_tab)
+        A = ph.area(R_now)
+        F_ever = ph.eversion_force(P_drive, P["Patm"], A, o.gauge_drive)
+
+        P_ba, P_st = ph.pressure_thresholds(
+            L,
+            o.L0_m,
+            P["PBA_static"],
+            P["PHalt_dyn"],
+            P["threshold_taper"],
+            o.threshold_lock_fraction,
+        )
+        if o.switching == SWITCH_FORCE:
+            F_ba, F_st = ph.force_thresholds(L, P["F_halt0"], P["F_break0"], P["dF1dL"])
+            up = ph.step(F_ever - F_ba, physics.SCALE_FORCE_N)
+            down = ph.step(F_st - F_ever, physics.SCALE_FORCE_N)
+        else:
+            up = ph.step(P_drive - P_ba, physics.SCALE_PRESSURE_PA)
+            down = ph.step(P_st - P_drive, physics.SCALE_PRESSURE_PA)
+
+        R_c1, R_link = ph.resistances(
+            P["Rsource"], P["ET_Res_ratio"], P["ET_Res_per_m"], L, two, o.resistance_split
+        )
+        f_s = ph.source_flow(P["Psource"], P1, R_c1)
+        f_T = ph.link_flow(P1, P2, R_link) if two else 0.0 * f_s
+        F_brake = ph.brake_force(P["Tau_coulomb"], P["rReel"])
+        F_end = ph.end_stop_force(
+            L, P["Lmax"], o.end_stop_exponent, P["Psource"], P["Patm"], A, o.end_stop_half_gauge
+        )
+        F_drag = ph.drag_force(L, L_dot, P["Kdrag"], P["K2drag"], F_end)
+        M_T = ph.inner_mass(L, P["et_MPM"], o.inner_mass_extra_m, o.inner_mass_min_kg)
+        a, b = o.taut_mass_coeffs
+        a_taut = ph.accel_growing_taut(F_ever, F_drag, F_brake, M_T, P["J"], P["rReel"], a, b)
+        a_stuck = ph.accel_stuck(P["alpha_stop"], L_dot)
+        if o.reel_frozen_when_stuck:
+            slack = 0.0
+            a_grow = a_taut
+            Lc = 0.0 * L
+        else:
+            excess = ph.crumple_excess(s["theta"], L, P["rReel"], o.payout_ratio)
+            slack = ph.step(excess - o.slack_threshold_m, physics.SCALE_LENGTH_M)
+            a_slack = ph.accel_growing_slack(
+                F_ever, F_drag, F_brake, M_T, o.slack_mass_coeff, o.brake_when_slack
+            )
+            a_grow = (1.0 - slack) * a_taut + slack * a_slack
+            Lc = ph.crumple_length(s["theta"], L, P["rReel"], o.payout_ratio)
+        L_ddot = g * a_grow + (1.0 - g) * a_stuck
+        moving = ph.step(L_dot, physics.SCALE_SPEED_M_S)  # the L̇ ≥ 0 clamp
+        L_ddot = moving * L_ddot + (1.0 - moving) * ph.ramp(L_ddot, 1.0)
+        return dict(
+            P1=P1,
+            P2=P2,
+            P_sensor=P_sensor,
+            P_drive=P_drive,
+            f_source=f_s,
+            f_T=f_T,
+            A=A,
+            F_ever=F_ever,
+            F_drag=F_drag,
+            F_brake=F_brake,
+            P_breakaway=P_ba,
+            P_stuck=P_st,
+            up=up,
+            down=down,
+            L_ddot=L_ddot,
+            slack=slack,
+            Lc=Lc,
+            V1=V1,
+            V2=V2,
+            M_T=M_T,
+            a_taut=a_taut,
+        )
+
+    def rhs(self, x, p, stage: Smoothing):
+        """ẋ for states x and model parameters p (``MODEL_NAMES`` order)."""
+        ph = bind(smooth_primitives(stage.smoothing))
+        o = self.options
+        alg = self._algebra(x, p, ph)
+        s = {n: x[i] for i, n in enumerate(self.state_names)}
+        P = {n: p[i] for i, n in enumerate(MODEL_NAMES)}
+        g = s["g"]
+        g_dot = (alg["up"] * (1.0 - g) - alg["down"] * g) / stage.mode_time_constant_s
+        rates = {
+            "L": s["L_dot"],
+            "L_dot": alg["L_ddot"],
+            "V_et": ph.tube_volume_rate(alg["A"], s["L_dot"]),
+            "g": g_dot,
+        }
+        if o.compartments == 2:
+            rates["N1"] = ph.molar_rate(alg["f_source"] - alg["f_T"], P["moles_per_m3"])
+            rates["N2"] = ph.molar_rate(alg["f_T"], P["moles_per_m3"])
+        else:
+            rates["N1"] = ph.molar_rate(alg["f_source"], P["moles_per_m3"])
+        if not o.reel_frozen_when_stuck:
+            locked = g * (1.0 - alg["slack"])
+            rates["theta"] = s["theta_dot"]
+            taut_acc = o.payout_ratio * alg["L_ddot"] / P["rReel"]
+            brake_acc = ph.reel_brake_accel(P["Tau_coulomb"], P["J"], s["theta_dot"])
+            rates["theta_dot"] = locked * taut_acc + (1.0 - locked) * brake_acc
+        return ca.vertcat(*[rates[n] for n in self.state_names])
+
+    def outputs(self, x, p, stage: Smoothing) -> dict:
+        """Algebraic quantities (pressures, flows, forces, thresholds) at state x."""
+        return self._algebra(x, p, bind(smooth_primitives(stage.smoothing)))
+
+    # -- initial state ------------------------------------------------------------------------
+    def initial_state(self, p):
+        """The seed's initial conditions (section 2.1) for parameters p (NumPy or CasADi)."""
+        o = self.options
+        P = {n: p[i] for i, n in enumerate(MODEL_NAMES)}
+        zero = 0.0 * P["Patm"]
+        L_tab, R_tab = o.radius_arrays()
+        profile = physics.PROFILE_CODES[o.radius_profile]
+        R0 = physics.radius(0.0, P["ET_radius"], P["Lmax"], profile, L_tab, R_tab)
+        V_et = o.L0_m * physics.area(R0)
+        V1, V2 = physics.compartment_volumes(
+            P["Vhousing"], V_et, P["Vsupply_fraction"], o.split == SPLIT_SUPPLY_LINE
+        )
+        vals = {
+            "L": o.L0_m + zero,
+            "L_dot": zero,
+            "V_et": V_et,
+            "g": zero,
+            "theta": zero,
+            "theta_dot": zero,
+        }
+        if o.compartments == 2:
+            vals["N1"] = physics.moles(P["Patm"], P["RT"], V1)
+            vals["N2"] = physics.moles(P["Patm"], P["RT"], V2)
+        else:
+            V0 = P["Vhousing"] + V_et if o.initial_moles_exclude_supply_line else V1 + V2
+            vals["N1"] = physics.moles(P["Patm"], P["RT"], V0)
+        return ca.vertcat(*[vals[n] for n in self.state_names])
+
+    # -- integrators --------------------------------------------------------------------------
+    def rk4_function(
+        self, stage: Smoothing, n_sub: int, name: str = "F", p_of_q: ca.Function | None = None
+    ) -> ca.Function:
+        """F(x, q, h) → x after ``n_sub`` RK4 steps of h/n_sub (SX).
+
+        ``p_of_q`` maps a reduced parameter vector q (e.g. only the free parameters) to the
+        full model vector; without it q is the full vector (``MODEL_NAMES`` order).
+        """
+        x = ca.SX.sym("x", self.nx)
+        nq = self.np if p_of_q is None else p_of_q.size1_in(0)
+        q = ca.SX.sym("q", nq)
+        p = q if p_of_q is None else p_of_q(q)
+        h = ca.SX.sym("h")
+        xdot = self.rhs(x, p, stage)
+        f = ca.Function("f", [x, q], [xdot])
+        dt = h / n_sub
+        xk = x
+        for _ in range(n_sub):
+            k1 = f(xk, q)
+            k2 = f(xk + 0.5 * dt * k1, q)
+            k3 = f(xk + 0.5 * dt * k2, q)
+            k4 = f(xk + dt * k3, q)
+            xk = xk + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return ca.Function(name, [x, q, h], [xk], ["x", "q", "h"], ["xf"])
+
+    def output_function(
+        self, stage: Smoothing, names: tuple[str, ...], p_of_q: ca.Function | None = None
+    ) -> ca.Function:
+        """y(x, q): states or algebraic quantities ``names`` at state x."""
+        x = ca.SX.sym("x", self.nx)
+        nq = self.np if p_of_q is None else p_of_q.size1_in(0)
+        q = ca.SX.sym("q", nq)
+        p = q if p_of_q is None else p_of_q(q)
+        alg = self.outputs(x, p, stage)
+        cols = [x[self.index(n)] if n in self.state_names else alg[n] for n in names]
+        return ca.Function("y", [x, q], [ca.vertcat(*cols)], ["x", "q"], ["y"])
+
+    @cached_property
+    def _sim_cache(self) -> dict:
+        return {}
+
+    def simulate(
+        self,
+        p: np.ndarray,
+        t: np.ndarray,
+        stage: Smoothing,
+        max_step: float = 1e-3,
+        outputs: tuple[str, ...] = ("P_sensor", "f_source", "L"),
+    ) -> np.ndarray:
+        """Integrate from the initial state with RK4 (steps ≤ max_step) and return the
+        outputs at times ``t`` (s, starting at 0), shape (len(t), len(outputs))."""
+        t = np.asarray(t, float)
+        key = (stage, outputs)
+        if key not in self._sim_cache:
+            self._sim_cache[key] = (
+                self.rk4_function(stage, 1),
+                self.output_function(stage, outputs),
+            )
+        F1, Y = self._sim_cache[key]
+        x = np.array(self.initial_state(p)).ravel()
+        res = np.zeros((len(t), len(outputs)))
+        t_now = 0.0
+        for i, ti in enumerate(t):
+            while t_now < ti - 1e-12:
+                h = min(max_step, ti - t_now)
+                x = np.array(F1(x, p, h)).ravel()
+                t_now += h
+            res[i] = np.array(Y(x, p)).ravel()
+        return res
