@@ -27,6 +27,7 @@ from scipy.stats import qmc
 
 from etid.constants import KIND_EVERSION, PRESET_EVTMOD
 from etid.errors import EtidError
+from etid.initial import threshold_estimates
 from etid.model import exact
 from etid.model.exact import C_PSENS
 from etid.model.options import ModelOptions, preset
@@ -61,6 +62,12 @@ def screen(problem: FitProblem, rng: np.random.Generator) -> list[tuple[float, d
     u = qmc.LatinHypercube(d=len(free), seed=rng).random(n)
     Z = zlo + u * (zhi - zlo)
     cands = [{nm: float(problem.from_z(nm, z[i])) for i, nm in enumerate(free)} for z in Z]
+    # half of the points keep the thresholds the data's bursts show (seed §5, steps 2–3)
+    est = threshold_estimates(problem.trial.window(problem.options.t_end_s).data,
+                              problem.base["Patm"])
+    est = {k: float(np.clip(v, *problem.bounds(k))) for k, v in est.items() if k in free}
+    for c in cands[: n // 2]:
+        c.update(est)
     start = {k: v for k, v in problem.start_values().items() if k in free}
     cands.insert(0, start)
     gap = problem.options.min_threshold_gap_Pa
@@ -140,6 +147,15 @@ def polish(problem: FitProblem, values: Mapping[str, float], maxfev: int) -> dic
     }
 
 
+def _same(problem: FitProblem, a: Mapping[str, float], b: Mapping[str, float]) -> bool:
+    """Two candidates closer than 1 % of every free parameter's bound range."""
+    for n in problem.free:
+        lo, hi = problem.z_bounds([n])
+        if abs(problem.to_z(n, a[n]) - problem.to_z(n, b[n])) > 0.01 * (hi[0] - lo[0]):
+            return False
+    return True
+
+
 def run_fit(problem: FitProblem, progress: Progress = _quiet) -> dict[str, Any]:
     """Fit one problem; returns a plain record (see :func:`etid.results.fit_result`)."""
     t_all = time.perf_counter()
@@ -166,16 +182,18 @@ def run_fit(problem: FitProblem, progress: Progress = _quiet) -> dict[str, Any]:
     max_steps = [h for _, _, h, _ in opt.stages]
     max_iters = [it for _, _, _, it in opt.stages]
 
-    # stage 1 from every start
+    # stage 1 from every start; nodes from the start's exact simulation, or (every other
+    # start) from the measurements
     nlp = ShootingNLP(problem, stages[0], max_steps[0], max_iters[0])
-    best: tuple[float, dict[str, float], Any] | None = None
+    stage1: list[tuple[float, dict[str, float], Any]] = []
     for i, s in enumerate(starts):
-        X0 = initial_states(problem, nlp.model, s)
+        X0 = initial_states(problem, nlp.model, s, from_measurements=bool(i % 2))
         r = nlp.solve(s, X0)
         c_ex, v_ex = _exact(problem, r.values)
         record["starts"].append(
             {
                 "start": i,
+                "nodes_from": "measurements" if i % 2 else "simulation",
                 "status": r.status,
                 "iterations": r.iterations,
                 "smooth_cost": r.cost,
@@ -187,16 +205,19 @@ def run_fit(problem: FitProblem, progress: Progress = _quiet) -> dict[str, Any]:
             f"start {i + 1}/{len(starts)}: {r.status} in {r.iterations} it, smooth cost "
             f"{r.cost:.3g}, exact {c_ex:.3g} ({r.wall_time_s:.1f} s)"
         )
-        if best is None or c_ex < best[0]:
-            best = (c_ex, v_ex, r)
-    assert best is not None
+        stage1.append((c_ex, v_ex, r))
+    stage1.sort(key=lambda x: x[0])
+    best = stage1[0]
     exact_best = (best[0], best[1])
     last = best[2]
+    smooth_best = (best[0], last)  # the stage result that scores best on the exact simulator
     record["stages"].append(_stage_record(nlp, last, best[0]))
+    candidates = [(c, v) for c, v, _ in stage1[: opt.n_polish]]
     if opt.reweight:
         record["sigma_floor"] = dict(problem.sigma_floor)
         sigma = problem.reestimate_sigma(exact_best[1])
         exact_best = _exact(problem, exact_best[1])
+        candidates = [_exact(problem, v) for _, v in candidates]
         progress(
             "noise levels from the residuals: "
             + ", ".join(f"{k} {v:.3g}" for k, v in sigma.items())
@@ -215,18 +236,33 @@ def run_fit(problem: FitProblem, progress: Progress = _quiet) -> dict[str, Any]:
         )
         if np.isfinite(r.cost):
             last = r
+        candidates.append((c_ex, v_ex))
         if c_ex < exact_best[0]:
             exact_best = (c_ex, v_ex)
-    record["smooth"] = last
+            smooth_best = (c_ex, r)
+    record["smooth"] = smooth_best[1]
     record["ipopt_exact"] = {"cost": exact_best[0], "values": exact_best[1]}
 
     if opt.polish:
-        pol = polish(problem, exact_best[1], opt.polish_maxfev)
-        progress(
-            f"polish (Nelder–Mead, exact simulator): cost {exact_best[0]:.3g} → "
-            f"{pol['cost']:.3g} in {pol['nfev']} evaluations ({pol['wall_time_s']:.1f} s)"
-        )
+        # Nelder–Mead on the exact simulator from the best distinct candidates
+        candidates.sort(key=lambda x: x[0])
+        seeds: list[tuple[float, dict[str, float]]] = []
+        for c, v in candidates:
+            if all(not _same(problem, v, w) for _, w in seeds):
+                seeds.append((c, v))
+            if len(seeds) == opt.n_polish:
+                break
+        polished = []
+        for c0, v0 in seeds:
+            pol = polish(problem, v0, opt.polish_maxfev)
+            progress(
+                f"polish (Nelder–Mead, exact simulator): cost {c0:.3g} → {pol['cost']:.3g} in "
+                f"{pol['nfev']} evaluations ({pol['wall_time_s']:.1f} s)"
+            )
+            polished.append(pol)
+        pol = min(polished, key=lambda d: d["cost"])
         record["polish"] = {k: v for k, v in pol.items() if k != "values"}
+        record["polish"]["n_starts"] = len(polished)
         final = pol["values"] if pol["cost"] <= exact_best[0] else exact_best[1]
     else:
         final = exact_best[1]
@@ -264,7 +300,8 @@ def make_problem(
     """The fit problem of a trial: rig values known, the options' free parameters free."""
     options = options or FitOptions()
     mo = model_options_for(options)
-    return FitProblem(trial, options, mo, base_parameter_set(trial, mo), start=start)
+    base = base_parameter_set(trial, mo, dict(options.fixed))
+    return FitProblem(trial, options, mo, base, start=start)
 
 
 def hand_tuned_scores(problem: FitProblem, data_dir: str | Path | None = None) -> Scores | None:

@@ -62,6 +62,9 @@ class FitOptions:
     bounds: str = BOUNDS_TABLE
     free: tuple[str, ...] = DEFAULT_FREE
     nuisance: tuple[str, ...] = DEFAULT_NUISANCE
+    fixed: tuple[tuple[str, float], ...] = ()
+    """Model parameters held at given values (over the rig's and the registry's), e.g. a
+    source identified from the fixed-volume fills."""
     t_end_s: float = 8.0
     weights: tuple[tuple[str, float], ...] = tuple(DEFAULT_WEIGHTS.items())
     noise_floor_fraction: float = NOISE_FLOOR_FRACTION
@@ -70,8 +73,9 @@ class FitOptions:
     likelihood with unknown per-signal variances), so that no signal is traded away."""
     dt_exact_s: float = 2.5e-4
     seed: int = 0
-    n_screen: int = 256
-    n_starts: int = 3
+    n_screen: int = 512
+    n_starts: int = 4
+    n_polish: int = 2
     stages: tuple[tuple[float, float, float, int], ...] = (
         (3.0, 5e-3, 1e-2, 60),
         (1.0, 3e-3, 6e-3, 40),
@@ -91,6 +95,9 @@ class FitOptions:
         for n in self.free:
             if REGISTRY[n].role == "nuisance" or not REGISTRY[n].in_model:
                 raise EtidError(f"free parameter {n!r}: expected a model parameter")
+        for n, _ in self.fixed:
+            if n in self.free or not REGISTRY[n].in_model:
+                raise EtidError(f"fixed parameter {n!r}: expected a model parameter not free")
         for n in self.nuisance:
             if n not in NUISANCE_NAMES:
                 raise EtidError(f"nuisance parameter {n!r}: expected one of {NUISANCE_NAMES}")
@@ -98,6 +105,20 @@ class FitOptions:
             raise EtidError(f"bounds {self.bounds!r}: expected table or wide")
         if self.compartments not in (1, 2):
             raise EtidError(f"model {self.compartments!r}: expected one or two compartments")
+
+    @classmethod
+    def quick(cls, **overrides: Any) -> FitOptions:
+        """A quick look (``--fast``, ``$ETID_FAST``): fewer screened points, starts, stages
+        and polish evaluations."""
+        kw: dict[str, Any] = dict(
+            n_screen=128,
+            n_starts=2,
+            n_polish=1,
+            polish_maxfev=300,
+            stages=((3.0, 5e-3, 1e-2, 40), (1.0, 3e-3, 6e-3, 20)),
+        )
+        kw.update(overrides)
+        return cls(**kw)
 
     @property
     def weight(self) -> dict[str, float]:
@@ -108,6 +129,7 @@ class FitOptions:
         d["free"] = list(self.free)
         d["nuisance"] = list(self.nuisance)
         d["weights"] = dict(self.weights)
+        d["fixed"] = dict(self.fixed)
         d["stages"] = [list(s) for s in self.stages]
         return d
 
@@ -117,6 +139,7 @@ class FitOptions:
         d["free"] = tuple(d.get("free", DEFAULT_FREE))
         d["nuisance"] = tuple(d.get("nuisance", DEFAULT_NUISANCE))
         d["weights"] = tuple(dict(d.get("weights", DEFAULT_WEIGHTS)).items())
+        d["fixed"] = tuple((k, float(v)) for k, v in dict(d.get("fixed", {})).items())
         d["stages"] = tuple(tuple(s) for s in d.get("stages", cls().stages))
         return cls(**d)
 
@@ -373,12 +396,15 @@ class FitProblem:
         return self.scores(self.predictions(rows, p[MODEL_INDEX["Patm"]], nu))
 
 
-def base_parameter_set(trial: Any, options: ModelOptions) -> ParameterSet:
-    """Known values of the trial's rig over registry defaults."""
+def base_parameter_set(
+    trial: Any, options: ModelOptions, fixed: Mapping[str, float] | None = None
+) -> ParameterSet:
+    """Known values of the trial's rig over registry defaults, and ``fixed`` values over both."""
     known = {k: v for k, v in trial.rig.items() if k in REGISTRY and REGISTRY[k].in_model}
     for k in known:
         if REGISTRY[k].role != ROLE_KNOWN and k not in ("Lmax", "Tau_coulomb"):
             raise EtidError(f"rig of {trial.id}: {k!r} is a free parameter, not a known one")
+    known.update(dict(fixed or {}))
     return ParameterSet(
         known,
         name=f"rig of {trial.id}",

@@ -77,3 +77,59 @@ def fits_table(directory: Path | None = None, markdown: bool = False) -> str:
         ]
         return "\n".join(lines)
     return out.to_string(index=False)
+
+
+def author_param_stats(data_dir: Path | None = None) -> pd.DataFrame:
+    """The author's across-trial means and spreads (``reference-fits/finalParamStats.txt``)."""
+    import re
+
+    from etid import paths
+    from etid.params import REGISTRY
+
+    path = paths.data_dir(data_dir) / "reference-fits" / "finalParamStats.txt"
+    rows = []
+    pat = re.compile(r"^(.+?)\s*:\s*([-+0-9.Ee]+)\s*\+/-\s*([-+0-9.Ee]+)\s*\(([0-9.]+)%")
+    for line in path.read_text().splitlines():
+        m = pat.match(line.strip())
+        if not m:
+            continue
+        name = REGISTRY.canonical(m.group(1).strip())
+        if name is None:
+            continue
+        rows.append({"parameter": name, "author_mean": float(m.group(2)),
+                     "author_sd": float(m.group(3)), "author_cv_pct": float(m.group(4))})
+    return pd.DataFrame(rows)
+
+
+def parameter_table(fits: list[FitResult], data_dir: Path | None = None) -> pd.DataFrame:
+    """Each free parameter across the fitted trials (mean, sd, CV) beside the author's."""
+    from etid.params import REGISTRY
+
+    names = sorted({n for f in fits for n in f.free}, key=list(REGISTRY).index)
+    rows = []
+    for n in names:
+        v = pd.Series([f.parameters[n] for f in fits if n in f.free], dtype=float)
+        at = sum(1 for f in fits if n in f.at_bounds)
+        rows.append({"parameter": n, "unit": REGISTRY[n].unit, "n": len(v), "mean": v.mean(),
+                     "sd": v.std(ddof=1), "cv_pct": 100 * v.std(ddof=1) / abs(v.mean()),
+                     "at_bound": at})
+    df = pd.DataFrame(rows)
+    try:
+        df = df.merge(author_param_stats(data_dir), on="parameter", how="left")
+    except (OSError, EtidError):
+        pass
+    return df
+
+
+def markdown(df: pd.DataFrame, floatfmt: str = "{:.4g}") -> str:
+    cols = list(df.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for row in df.itertuples(index=False):
+        cells = []
+        for v in row:
+            if isinstance(v, float):
+                cells.append("" if pd.isna(v) else floatfmt.format(v))
+            else:
+                cells.append(str(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)

@@ -21,12 +21,16 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from etid.model import exact
+from etid.constants import L_DOT_REEL
+from etid.initial import growing_fraction
+from etid.model import exact, physics
 from etid.model.smooth import Smoothing, SmoothModel
 from etid.params import MODEL_INDEX, MODEL_NAMES, REGISTRY
 from etid.problem import SIGNALS, FitProblem
 
 OUTPUTS = ("P_sensor", "f_source", "L")
+GAP_WIDTHS = 4.0
+"""Minimum threshold gap in smoothing widths of the pressure switching surfaces."""
 FEASIBLE_VIOLATION = 1e-2
 """Largest scaled continuity violation of an iterate that may stand for a stage's result
 (1e-2 of a state's scale: 1 mm of length, 100 Pa of pressure)."""
@@ -116,9 +120,19 @@ def initial_states(
     else:
         X["N1"] = rows[:, exact.C_P1] * (rows[:, exact.C_V1] + rows[:, exact.C_V2]) / RT
     if from_measurements:
+        # measured states from the data: length, speed and the growing mode read off the reel
+        # speed, and the sensed compartment's moles from the pressure (multiple shooting's
+        # advantage: nodes start on the data even where the start parameters do not burst)
         P_atm = p[MODEL_INDEX["Patm"]]
+        data = problem.trial.window(problem.options.t_end_s).data
         L_meas = problem.y["length"] - values.get("L_offset", 0.0)
         X["L"] = np.maximum(L_meas, rows[0, exact.C_L])
+        v = data[L_DOT_REEL].to_numpy(float)
+        if np.all(np.isfinite(v)):
+            X["L_dot"] = np.maximum(v, 0.0)
+        X["g"] = growing_fraction(data)
+        A0 = X["V_et"][0] / max(X["L"][0], 1e-9) if X["L"][0] > 0 else 0.0
+        X["V_et"] = X["V_et"][0] + A0 * (X["L"] - X["L"][0])
         P_meas = problem.y["pressure"] - values.get("P_offset", 0.0) + P_atm
         sensed = "N2" if two and problem.model_options.split == "supply_line" else "N1"
         V = rows[:, exact.C_V2] if sensed == "N2" else rows[:, exact.C_V1]
@@ -255,7 +269,10 @@ class ShootingNLP:
         g_list = [ca.vec(g_first), ca.vec(g_cont)]
         g_lo = [np.zeros(model.nx), np.zeros(model.nx * (N - 1))]
         g_hi = [np.zeros(model.nx), np.zeros(model.nx * (N - 1))]
-        gap = problem.options.min_threshold_gap_Pa
+        # the gap must exceed a few smoothing widths, or the smooth mode can sit half-way
+        # between GROWING and STUCK (both sigmoids partly on)
+        gap = max(problem.options.min_threshold_gap_Pa,
+                  GAP_WIDTHS * stage.smoothing * physics.SCALE_PRESSURE_PA)
         if "PBA_static" in val or "PHalt_dyn" in val:
             PBA = p[MODEL_INDEX["PBA_static"]]
             PH = p[MODEL_INDEX["PHalt_dyn"]]

@@ -14,25 +14,26 @@ import jupytext
 import nbclient
 import pytest
 
-from etid.constants import ENV_DATA_DIR
+from etid.constants import ENV_DATA_DIR, ENV_FAST
 
 pytestmark = pytest.mark.data
 
 NOTEBOOK_DIR = Path(__file__).resolve().parents[2] / "notebooks"
-NOTEBOOKS = ["01_trials.py"]
+NOTEBOOKS = ["01_trials.py", "02_fit.py"]
 KERNEL = "python3"
 TIMEOUT_S = 300
 
 
 @pytest.mark.parametrize("name", NOTEBOOKS)
-def test_trials_notebook_executes(
+def test_notebook_executes(
     name: str, data_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     notebook = jupytext.read(NOTEBOOK_DIR / name)
     assert notebook.metadata["kernelspec"]["name"] == KERNEL
-    # the kernel inherits the environment: point it at the data folder the fixture found
+    # the kernel inherits the environment: the data folder the fixture found, fast settings
     monkeypatch.setenv(ENV_DATA_DIR, str(data_dir))
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.setenv(ENV_FAST, "1")  # caps starts, stages and the fit window
     client = nbclient.NotebookClient(
         notebook,
         timeout=TIMEOUT_S,

@@ -4,10 +4,13 @@ The hybrid model's switching surfaces are smoothed with one *sharpness* (widths 
 physics module's ``SCALE_*`` constants times ``smoothing``; continuation lowers it):
 
 - GROWING/STUCK hysteresis becomes a continuous mode state g ∈ [0, 1] (1 = growing),
-  ``τ_g·ġ = σ((P − P₂)/w)·(1 − g) − σ((P₁ − P)/w)·g``. Between the thresholds both sigmoids
-  vanish and g holds its value: the hysteresis survives (a memoryless sigmoid would lose it).
+  ``τ_g·ġ = s((P − P₂)/w)·(1 − g) − s((P₁ − P)/w)·g`` with a smooth step s. Between the
+  thresholds both steps vanish and g holds its value: the hysteresis survives (a memoryless
+  sigmoid would lose it).
 - ``max(0, x)`` → x·σ(x/w) (exactly 0 at 0, x far above, 0⁻ far below);
-  ``max(a, b)`` → b + (a − b)·σ((a − b)/w); steps → logistic σ(x/w).
+  ``max(a, b)`` → b + (a − b)·σ((a − b)/w); steps → a C² quintic smoothstep over [−w, w],
+  exactly 0 or 1 outside it (a logistic's tails would make the hysteresis leak: with
+  ``τ_g`` of milliseconds even σ = 1 % switches the mode within a burst).
 - TAUT/SLACK is blended by σ of the crumple excess (only when the reel is not frozen).
 - L̇ ≥ 0 (the exact simulator's clamp) becomes L̈ ← σ(L̇/w)·L̈ + (1 − σ(L̇/w))·max(0, L̈).
 
@@ -34,6 +37,13 @@ def _sigmoid(x):
     return 0.5 * (1.0 + ca.tanh(0.5 * x))
 
 
+def _smoothstep(u):
+    """C² step on [−1, 1] (quintic smoothstep): exactly 0 below −1 and 1 above 1, so a
+    hysteresis band wider than the width holds the mode exactly (no leaky sigmoid tails)."""
+    v = ca.fmin(ca.fmax(0.5 * (u + 1.0), 0.0), 1.0)
+    return v * v * v * (v * (6.0 * v - 15.0) + 10.0)
+
+
 def smooth_primitives(smoothing: float) -> dict:
     """Smooth versions of the physics module's switching primitives."""
     k = float(smoothing)
@@ -42,7 +52,7 @@ def smooth_primitives(smoothing: float) -> dict:
         return x * _sigmoid(x / (k * scale))
 
     def step(x, scale):
-        return _sigmoid(x / (k * scale))
+        return _smoothstep(x / (k * scale))
 
     def smax(a, b, scale):
         return b + ramp(a - b, scale)

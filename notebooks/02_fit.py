@@ -1,0 +1,76 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Fitting one trial, end to end
+#
+# A trial, a fit problem (which parameters are free, their bounds, the weights), the fit
+# (screening on the exact simulator, multiple shooting with IPOPT under continuation, a
+# Nelder–Mead polish on the exact simulator), and the exact simulator's verdict against the
+# author's hand-tuned set. With `ETID_FAST=1` (the test suite) the window is short and the
+# fit is a quick look.
+
+# %%
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+from etid import paths
+from etid.errors import DataNotFoundError
+from etid.fit import fit, make_problem
+from etid.plot import six_panel
+from etid.problem import FitOptions
+from etid.simulate import simulate
+from etid.trials import load_trial
+
+FAST = bool(os.environ.get("ETID_FAST"))
+try:
+    paths.data_dir()
+    TRIAL = "tube1_t2"
+except DataNotFoundError:
+    TRIAL = "demo"  # no lab data on this machine: the built-in synthetic trial
+trial = load_trial(TRIAL)
+print(trial.summary())
+
+# %% [markdown]
+# ## The problem: free parameters within Table 1's bounds, rig values known
+
+# %%
+options = FitOptions.quick(t_end_s=2.5) if FAST else FitOptions()
+problem = make_problem(trial, options)
+for name in problem.decision_names:
+    print(f"{name:16s} bounds {problem.bounds(name)}")
+print("noise levels (floors):", problem.sigma)
+
+# %% [markdown]
+# ## Fit, validated on the exact simulator
+
+# %%
+result = fit(problem, progress=print)
+print(result.summary())
+
+# %%
+params = result.parameter_set()
+sim = simulate(params, t_end=result.window_s[1] - result.nuisance["t_start"] + 0.01,
+               options=result.options())
+fig, axes = six_panel(sim, trial, params, result.nuisance, t_max=result.window_s[1],
+                      title="etid fit (exact simulator)")
+display(fig)  # noqa: F821 - provided by IPython
+
+# %% [markdown]
+# Parameters that ended on a bound are evidence of a model gap (or of bounds that are too
+# tight); the report names them:
+
+# %%
+print(result.at_bounds or "no parameter on a bound")
