@@ -62,10 +62,17 @@ print(result.summary())
 
 # %%
 params = result.parameter_set()
-sim = simulate(params, t_end=result.window_s[1] - result.nuisance["t_start"] + 0.01,
-               options=result.options())
-fig, axes = six_panel(sim, trial, params, result.nuisance, t_max=result.window_s[1],
-                      title="etid fit (exact simulator)")
+sim = simulate(
+    params, t_end=result.window_s[1] - result.nuisance["t_start"] + 0.01, options=result.options()
+)
+fig, axes = six_panel(
+    sim,
+    trial,
+    params,
+    result.nuisance,
+    t_max=result.window_s[1],
+    title="etid fit (exact simulator)",
+)
 display(fig)  # noqa: F821 - provided by IPython
 
 # %% [markdown]

@@ -84,6 +84,10 @@ def cmd_trials(args: argparse.Namespace) -> int:
         "display.max_rows", None, "display.width", 200, "display.max_colwidth", 60
     ):
         print(df.drop(columns=[c for c in ("file",) if c in df.columns]).to_string(index=False))
+    print(
+        f"\nalso built in: {DEMO_TRIAL} (synthetic trial from the 'demo' parameter set, "
+        "runs without the lab data)"
+    )
     return 0
 
 

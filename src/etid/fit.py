@@ -27,7 +27,7 @@ from scipy.stats import qmc
 
 from etid.constants import KIND_EVERSION, PRESET_EVTMOD
 from etid.errors import EtidError
-from etid.initial import threshold_estimates
+from etid.initial import find_bursts, threshold_estimates
 from etid.model import exact
 from etid.model.exact import C_PSENS
 from etid.model.options import ModelOptions, preset
@@ -47,8 +47,8 @@ def _quiet(_: str) -> None:
     return None
 
 
-def _gap_ok(problem: FitProblem, values: Mapping[str, float]) -> bool:
-    gap = problem.options.min_threshold_gap_Pa
+def _gap_ok(problem: FitProblem, values: Mapping[str, float], gap: float | None = None) -> bool:
+    gap = problem.options.min_threshold_gap_Pa if gap is None else gap
     pba = values.get("PBA_static", problem.base["PBA_static"])
     ph = values.get("PHalt_dyn", problem.base["PHalt_dyn"])
     return pba - ph >= gap - 1e-6
@@ -63,8 +63,9 @@ def screen(problem: FitProblem, rng: np.random.Generator) -> list[tuple[float, d
     Z = zlo + u * (zhi - zlo)
     cands = [{nm: float(problem.from_z(nm, z[i])) for i, nm in enumerate(free)} for z in Z]
     # half of the points keep the thresholds the data's bursts show (seed §5, steps 2–3)
-    est = threshold_estimates(problem.trial.window(problem.options.t_end_s).data,
-                              problem.base["Patm"])
+    est = threshold_estimates(
+        problem.trial.window(problem.options.t_end_s).data, problem.base["Patm"]
+    )
     est = {k: float(np.clip(v, *problem.bounds(k))) for k, v in est.items() if k in free}
     for c in cands[: n // 2]:
         c.update(est)
@@ -100,9 +101,14 @@ def _exact(problem: FitProblem, values: Mapping[str, float]) -> tuple[float, dic
     return cost, full
 
 
-def polish(problem: FitProblem, values: Mapping[str, float], maxfev: int) -> dict[str, Any]:
+def polish(
+    problem: FitProblem,
+    values: Mapping[str, float],
+    maxfev: int,
+    min_gap_Pa: float | None = None,
+) -> dict[str, Any]:
     """Nelder–Mead on the exact simulator over the free parameters and t_start (offsets and
-    gain profiled out), within bounds."""
+    gain profiled out), within bounds and keeping PBA − PHalt ≥ the minimum gap."""
     names = list(problem.free) + (["t_start"] if "t_start" in problem.nuisance else [])
     zlo, zhi = problem.z_bounds(names)
     z0 = np.clip([problem.to_z(n, values[n]) for n in names], zlo, zhi)
@@ -113,7 +119,7 @@ def polish(problem: FitProblem, values: Mapping[str, float], maxfev: int) -> dic
 
     def cost(z: np.ndarray) -> float:
         v = unpack(z)
-        if not _gap_ok(problem, v):
+        if not _gap_ok(problem, v, min_gap_Pa):
             return 1e30
         return problem.evaluate(v)[0]
 
@@ -154,6 +160,55 @@ def _same(problem: FitProblem, a: Mapping[str, float], b: Mapping[str, float]) -
         if abs(problem.to_z(n, a[n]) - problem.to_z(n, b[n])) > 0.01 * (hi[0] - lo[0]):
             return False
     return True
+
+
+def burst_polish(
+    problem: FitProblem, values: Mapping[str, float], rng: np.random.Generator, n: int, maxfev: int
+) -> list[dict[str, Any]]:
+    """Polishes started in the bursting basin (when the data show at least two bursts).
+
+    Least squares can reach a steady-growth optimum from which the bursting one is not
+    downhill. Starts: the best candidate with the switching thresholds the data's bursts show
+    (seed §5, steps 2–3) and a Latin hypercube over the other free parameters, scored on the
+    exact simulator; the best ``n`` are polished first with the break-away threshold held half
+    the data's hysteresis above the stop threshold, then freely.
+    """
+    data = problem.trial.window(problem.options.t_end_s).data
+    bursts = find_bursts(data)
+    if len(bursts.ends) < 1 or len(bursts.onsets) < 2:
+        return []
+    est = threshold_estimates(data, problem.base["Patm"])
+    est = {k: float(np.clip(v, *problem.bounds(k))) for k, v in est.items() if k in problem.free}
+    if "PBA_static" not in est or "PHalt_dyn" not in est:
+        return []
+    held_gap = max(
+        problem.options.min_threshold_gap_Pa, 0.5 * (est["PBA_static"] - est["PHalt_dyn"])
+    )
+    # screen the other free parameters with the data's thresholds (exact simulator, batch)
+    others = [k for k in problem.free if k not in est]
+    zlo, zhi = problem.z_bounds(others)
+    u = qmc.LatinHypercube(d=len(others), seed=rng).random(problem.options.n_screen)
+    cands = [{**values, **est}]
+    for z in zlo + u * (zhi - zlo):
+        cands.append(
+            {**values, **est, **{k: float(problem.from_z(k, z[i])) for i, k in enumerate(others)}}
+        )
+    t0 = float(values.get("t_start", 0.0))
+    P = np.stack([problem.model_vector(c) for c in cands])
+    rows = problem.exact_rows_batch(P, t0)
+    scored = []
+    for c, p, r in zip(cands, P, rows, strict=True):
+        P_atm = p[MODEL_INDEX["Patm"]]
+        nu = problem.profile_nuisance(r, P_atm, t0, c)
+        cost = problem.weighted_cost(problem.predictions(r, P_atm, nu))
+        if np.isfinite(cost):
+            scored.append((cost, {**c, **{k: nu[k] for k in problem.nuisance}}))
+    scored.sort(key=lambda x: x[0])
+    out = []
+    for _, v in scored[:n]:
+        first = polish(problem, v, maxfev // 2, min_gap_Pa=held_gap)
+        out.append(polish(problem, first["values"], maxfev // 2))
+    return out
 
 
 def run_fit(problem: FitProblem, progress: Progress = _quiet) -> dict[str, Any]:
@@ -260,6 +315,14 @@ def run_fit(problem: FitProblem, progress: Progress = _quiet) -> dict[str, Any]:
                 f"{pol['nfev']} evaluations ({pol['wall_time_s']:.1f} s)"
             )
             polished.append(pol)
+        bursts = burst_polish(problem, seeds[0][1], rng, opt.n_burst_starts, opt.polish_maxfev)
+        if bursts:
+            best_burst = min(bursts, key=lambda d: d["cost"])
+            progress(
+                f"bursting starts ({len(bursts)}, data thresholds): best cost "
+                f"{best_burst['cost']:.3g} ({sum(b['wall_time_s'] for b in bursts):.1f} s)"
+            )
+            polished.extend(bursts)
         pol = min(polished, key=lambda d: d["cost"])
         record["polish"] = {k: v for k, v in pol.items() if k != "values"}
         record["polish"]["n_starts"] = len(polished)

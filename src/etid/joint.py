@@ -133,21 +133,38 @@ class JointProblem:
                 self._apply(key)
             return float(sum(self.trial_cost(t) for t in tids))
 
-        res = optimize.minimize(cost, z0, method="Nelder-Mead",
-                                bounds=list(zip(zlo, zhi, strict=True)),
-                                options={"maxfev": maxfev, "xatol": 1e-4, "fatol": 1e-6,
-                                         "adaptive": True})
+        res = optimize.minimize(
+            cost,
+            z0,
+            method="Nelder-Mead",
+            bounds=list(zip(zlo, zhi, strict=True)),
+            options={"maxfev": maxfev, "xatol": 1e-4, "fatol": 1e-6, "adaptive": True},
+        )
         return float(cost(res.x))
 
 
-def joint_fit(fits: Sequence[FitResult], trials: Sequence[Any], *, cycles: int = 3,
-              maxfev: int = 200, progress: Callable[[str], None] = lambda _: None) -> JointResult:
+def joint_fit(
+    fits: Sequence[FitResult],
+    trials: Sequence[Any],
+    *,
+    cycles: int = 3,
+    maxfev: int = 200,
+    progress: Callable[[str], None] = lambda _: None,
+) -> JointResult:
     """Refit ``trials`` jointly from their separate ``fits`` (see the module docstring)."""
     t0 = time.perf_counter()
     jp = JointProblem(fits, trials)
-    sep_cost = float(sum(jp.problems[t.id].evaluate(
-        {**{n: jp.fits[t.id].parameters[n] for n in jp.problems[t.id].free},
-         **jp.fits[t.id].nuisance})[0] for t in trials))
+    sep_cost = float(
+        sum(
+            jp.problems[t.id].evaluate(
+                {
+                    **{n: jp.fits[t.id].parameters[n] for n in jp.problems[t.id].free},
+                    **jp.fits[t.id].nuisance,
+                }
+            )[0]
+            for t in trials
+        )
+    )
     progress(f"separate fits: summed cost {sep_cost:.4g}; shared start {jp.total_cost():.4g}")
     for c in range(cycles):
         for kind, names in SHARING.items():

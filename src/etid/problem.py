@@ -18,7 +18,16 @@ from typing import Any
 
 import numpy as np
 
-from etid.constants import FLOW, L_REEL, M3_S_PER_LPM, P_GAUGE, PRESET_EVTMOD, ROLE_KNOWN, T
+from etid.constants import (
+    FLOW,
+    L_DOT_REEL,
+    L_REEL,
+    M3_S_PER_LPM,
+    P_GAUGE,
+    PRESET_EVTMOD,
+    ROLE_KNOWN,
+    T,
+)
 from etid.errors import EtidError
 from etid.model import exact
 from etid.model.options import ModelOptions
@@ -40,8 +49,10 @@ DEFAULT_FREE = (
     "Lmax",
 )
 DEFAULT_NUISANCE = ("flow_gain", "P_offset", "L_offset", "t_start")
-SIGNALS = ("pressure", "flow", "length")
-DEFAULT_WEIGHTS = {"pressure": 1.8, "flow": 1.0, "length": 2.0}
+SIGNALS = ("pressure", "flow", "length", "speed")
+"""Fitted signals: housing pressure, source flow, reel length and the reel's speed (the
+lab's processed derivative of the reel length; weight 0 by default, see DEFAULT_WEIGHTS)."""
+DEFAULT_WEIGHTS = {"pressure": 1.8, "flow": 1.0, "length": 2.0, "speed": 0.5}
 """Relative weights of the signals after their noise levels are re-estimated from the
 residuals (each signal then counts ~1). Pressure ×1.8: plain least squares trades pressure
 for length (the first probe on tube1_t2); length ×2: the flow carries the sensor's lag, which
@@ -76,18 +87,20 @@ class FitOptions:
     n_screen: int = 512
     n_starts: int = 4
     n_polish: int = 2
+    """Nelder–Mead polishes from the best distinct candidates."""
+    n_burst_starts: int = 3
+    """Polishes started from the thresholds the data's bursts show (trials with ≥ 2 bursts)."""
     stages: tuple[tuple[float, float, float, int], ...] = (
         (3.0, 5e-3, 1e-2, 60),
         (1.0, 3e-3, 6e-3, 40),
-        (0.3, 1.5e-3, 3.5e-3, 30),
-        (0.15, 1e-3, 2.5e-3, 20),
+        (0.3, 1.5e-3, 3.5e-3, 25),
     )
     """Continuation: (smoothing, mode time constant [s], max RK4 step [s], IPOPT iterations)
     per stage; RK4 steps resolve the mode time constant (step ≲ 2.5 τ_g)."""
     min_threshold_gap_Pa: float = 300.0
     prior_weight: float = 1e-2
     polish: bool = True
-    polish_maxfev: int = 600
+    polish_maxfev: int = 1000
     reference_start: bool = False
     """Also start from the author's hand-tuned set for the trial (off: fits use no hand tuning)."""
 
@@ -147,6 +160,14 @@ class FitOptions:
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
 
 
+def _reel_speed(data: Any) -> np.ndarray:
+    """The reel's speed [m/s]: the file's processed derivative, else a finite difference."""
+    v = data[L_DOT_REEL].to_numpy(float)
+    if np.all(np.isfinite(v)):
+        return v
+    return np.gradient(data[L_REEL].to_numpy(float), data[T].to_numpy(float))
+
+
 def noise_level(y: np.ndarray, floor_fraction: float) -> float:
     """Robust point-to-point noise (MAD of second differences / √6), floored at a fraction
     of the signal's range."""
@@ -166,6 +187,7 @@ class Scores:
     pressure_kPa: float
     flow_Lmin: float
     length_mm: float
+    speed_mm_s: float = float("nan")
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
@@ -202,6 +224,7 @@ class FitProblem:
             "pressure": data[P_GAUGE].to_numpy(float),
             "flow": data[FLOW].to_numpy(float),
             "length": data[L_REEL].to_numpy(float),
+            "speed": _reel_speed(data),
         }
         f = self.options.noise_floor_fraction
         self.sigma_floor = {s: noise_level(v, f) for s, v in self.y.items()}
@@ -320,6 +343,7 @@ class FitProblem:
             "pressure": rows[:, exact.C_PSENS] - P_atm + nu["P_offset"],
             "flow": nu["flow_gain"] * rows[:, exact.C_FS],
             "length": rows[:, exact.C_L] + nu["L_offset"],
+            "speed": rows[:, exact.C_LDOT],
         }
 
     def profile_nuisance(
@@ -365,14 +389,18 @@ class FitProblem:
         w = self.options.weight
         c = 0.0
         for s in SIGNALS:
+            if w.get(s, 0.0) == 0.0:
+                continue
             r = (pred[s] - self.y[s]) / self.sigma[s]
-            c += w.get(s, 0.0) * float(np.mean(r * r))
+            c += w[s] * float(np.mean(r * r))
         return c
 
     def scores(self, pred: Mapping[str, np.ndarray]) -> Scores:
         flow_scale = 1.0 / self.author_flow_gain / M3_S_PER_LPM
         rm = {s: float(np.sqrt(np.mean((pred[s] - self.y[s]) ** 2))) for s in SIGNALS}
-        return Scores(rm["pressure"] / 1e3, rm["flow"] * flow_scale, rm["length"] * 1e3)
+        return Scores(
+            rm["pressure"] / 1e3, rm["flow"] * flow_scale, rm["length"] * 1e3, rm["speed"] * 1e3
+        )
 
     def evaluate(self, values: Mapping[str, float], profile: bool = True) -> tuple[float, dict]:
         """(cost, nuisance) of free values with the exact simulator."""

@@ -96,8 +96,14 @@ def author_param_stats(data_dir: Path | None = None) -> pd.DataFrame:
         name = REGISTRY.canonical(m.group(1).strip())
         if name is None:
             continue
-        rows.append({"parameter": name, "author_mean": float(m.group(2)),
-                     "author_sd": float(m.group(3)), "author_cv_pct": float(m.group(4))})
+        rows.append(
+            {
+                "parameter": name,
+                "author_mean": float(m.group(2)),
+                "author_sd": float(m.group(3)),
+                "author_cv_pct": float(m.group(4)),
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -110,9 +116,17 @@ def parameter_table(fits: list[FitResult], data_dir: Path | None = None) -> pd.D
     for n in names:
         v = pd.Series([f.parameters[n] for f in fits if n in f.free], dtype=float)
         at = sum(1 for f in fits if n in f.at_bounds)
-        rows.append({"parameter": n, "unit": REGISTRY[n].unit, "n": len(v), "mean": v.mean(),
-                     "sd": v.std(ddof=1), "cv_pct": 100 * v.std(ddof=1) / abs(v.mean()),
-                     "at_bound": at})
+        rows.append(
+            {
+                "parameter": n,
+                "unit": REGISTRY[n].unit,
+                "n": len(v),
+                "mean": v.mean(),
+                "sd": v.std(ddof=1),
+                "cv_pct": 100 * v.std(ddof=1) / abs(v.mean()),
+                "at_bound": at,
+            }
+        )
     df = pd.DataFrame(rows)
     try:
         df = df.merge(author_param_stats(data_dir), on="parameter", how="left")

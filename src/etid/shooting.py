@@ -28,7 +28,7 @@ from etid.model.smooth import Smoothing, SmoothModel
 from etid.params import MODEL_INDEX, MODEL_NAMES, REGISTRY
 from etid.problem import SIGNALS, FitProblem
 
-OUTPUTS = ("P_sensor", "f_source", "L")
+OUTPUTS = ("P_sensor", "f_source", "L", "L_dot")
 GAP_WIDTHS = 4.0
 """Minimum threshold gap in smoothing widths of the pressure switching surfaces."""
 FEASIBLE_VIOLATION = 1e-2
@@ -255,11 +255,14 @@ class ShootingNLP:
             "pressure": Yk[0, :].T - P_atm + nu["P_offset"],
             "flow": nu["flow_gain"] * Yk[1, :].T,
             "length": Yk[2, :].T + nu["L_offset"],
+            "speed": Yk[3, :].T,
         }
         w = problem.options.weight
         res = []
         for sgl in SIGNALS:
-            wt = math.sqrt(w.get(sgl, 0.0) / N) / problem.sigma[sgl]
+            if w.get(sgl, 0.0) == 0.0:
+                continue
+            wt = math.sqrt(w[sgl] / N) / problem.sigma[sgl]
             res.append(wt * (pred[sgl] - ca.DM(problem.y[sgl])))
         z_ref = ca.MX.sym("z_ref", nz)
         res.append(math.sqrt(problem.options.prior_weight) * (z - z_ref))
@@ -271,8 +274,10 @@ class ShootingNLP:
         g_hi = [np.zeros(model.nx), np.zeros(model.nx * (N - 1))]
         # the gap must exceed a few smoothing widths, or the smooth mode can sit half-way
         # between GROWING and STUCK (both sigmoids partly on)
-        gap = max(problem.options.min_threshold_gap_Pa,
-                  GAP_WIDTHS * stage.smoothing * physics.SCALE_PRESSURE_PA)
+        gap = max(
+            problem.options.min_threshold_gap_Pa,
+            GAP_WIDTHS * stage.smoothing * physics.SCALE_PRESSURE_PA,
+        )
         if "PBA_static" in val or "PHalt_dyn" in val:
             PBA = p[MODEL_INDEX["PBA_static"]]
             PH = p[MODEL_INDEX["PHalt_dyn"]]
@@ -317,9 +322,7 @@ class ShootingNLP:
         slo, shi = _state_bounds(model)
         self.w_lo = np.concatenate([zlo, np.tile(slo, N)])
         self.w_hi = np.concatenate([zhi, np.tile(shi, N)])
-        self.pred_fn = ca.Function(
-            "pred", [w_all], [pred["pressure"], pred["flow"], pred["length"]]
-        )
+        self.pred_fn = ca.Function("pred", [w_all], [pred[k] for k in SIGNALS])
         self.names = names
         self.N = N
         self.build_time_s = time.perf_counter() - t_build
@@ -351,14 +354,14 @@ class ShootingNLP:
         vals = {n: float(pr.from_z(n, zs[i])) for i, n in enumerate(self.names)}
         Xi = w[len(z0) :].reshape(self.N, self.model.nx).T
         Xs = self.x_off[:, None] + self.x_sc[:, None] * Xi
-        pp, pf, pl = (np.array(v).ravel() for v in self.pred_fn(w))
+        preds = {k: np.array(v).ravel() for k, v in zip(SIGNALS, self.pred_fn(w), strict=True)}
         return StageResult(
             values=vals,
             status=str(st.get("return_status", "unknown")),
             success=bool(st.get("success", False)),
             iterations=int(st.get("iter_count", -1)),
             cost=f_final,
-            smooth_predictions={"pressure": pp, "flow": pf, "length": pl},
+            smooth_predictions=preds,
             wall_time_s=wall,
             smoothing=self.stage.smoothing,
             states=Xs,

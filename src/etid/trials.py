@@ -894,6 +894,7 @@ def load_trial(name: str, data_dir: str | Path | None = None) -> Trial:
     if not path.is_file():
         raise EtidError(
             f"{Path(info.file).name}: not found in {path.parent} (expected the recording of "
-            f"trial {tid}, {info.file} under the data folder; get it from {paths.DATA_SOURCE})"
+            f"trial {tid}, {info.file} under the data folder; get it from {paths.DATA_SOURCE}, "
+            f"or use --trial {DEMO_TRIAL} for the built-in synthetic trial)"
         )
     return read_recording(path, trial_id=tid)

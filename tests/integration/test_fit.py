@@ -103,15 +103,23 @@ def test_bad_fit_file_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[
 def test_batch_on_a_local_dask_cluster(tmp_path: Path) -> None:
     """The same batch runs on a Dask cluster; a second run resumes (skips what is done)."""
     distributed = pytest.importorskip("distributed")
-    opts = FitOptions.quick(free=("Psource", "PBA_static"), t_end_s=2.0, n_screen=32,
-                            n_starts=1, polish_maxfev=60,
-                            stages=((3.0, 5e-3, 1e-2, 15),))
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
-        first = fit_many(["demo"], opts, out_dir=tmp_path, scheduler=cluster.scheduler_address,
-                         progress=False)
-        second = fit_many(["demo"], opts, out_dir=tmp_path,
-                          scheduler=cluster.scheduler_address, progress=False)
+    opts = FitOptions.quick(
+        free=("Psource", "PBA_static"),
+        t_end_s=2.0,
+        n_screen=32,
+        n_starts=1,
+        polish_maxfev=60,
+        stages=((3.0, 5e-3, 1e-2, 15),),
+    )
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        first = fit_many(
+            ["demo"], opts, out_dir=tmp_path, scheduler=cluster.scheduler_address, progress=False
+        )
+        second = fit_many(
+            ["demo"], opts, out_dir=tmp_path, scheduler=cluster.scheduler_address, progress=False
+        )
     assert list(first["status"]) == ["fitted"]
     assert list(second["status"]) == ["skipped"]
     assert (tmp_path / "demo.json").is_file()
@@ -129,9 +137,15 @@ def test_fit_rejects_bad_options() -> None:
 def test_one_compartment_fit_runs() -> None:
     """--model one: the same pipeline on the one-compartment model (a quick look)."""
     trial = load_trial("demo").window(2.0)
-    opts = FitOptions.quick(compartments=1, free=("Psource", "Rsource"), t_end_s=2.0,
-                            n_screen=32, n_starts=1, polish_maxfev=50,
-                            stages=((3.0, 5e-3, 1e-2, 15),))
+    opts = FitOptions.quick(
+        compartments=1,
+        free=("Psource", "Rsource"),
+        t_end_s=2.0,
+        n_screen=32,
+        n_starts=1,
+        polish_maxfev=50,
+        stages=((3.0, 5e-3, 1e-2, 15),),
+    )
     res = fit(make_problem(trial, opts))
     assert res.model_options["compartments"] == 1
     assert np.isfinite(res.rmse["exact"]["pressure_kPa"])

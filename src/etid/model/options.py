@@ -128,6 +128,11 @@ class ModelOptions:
                 raise EtidError("radius_table: L must be finite and strictly increasing")
             if not (np.all(np.isfinite(R)) and np.all(R > 0)):
                 raise EtidError("radius_table: R must be finite and > 0 m")
+        if self.compartments == 2 and self.split == SPLIT_HOUSING and self.L0_m <= 0:
+            raise EtidError(
+                "two compartments with the housing split need an initial tube length L0_m > 0 "
+                "(the tube compartment has no volume at L = 0); e.g. L0_m=0.0025 as in evtmod"
+            )
         if self.transition_table not in (TABLE_REFERENCE, TABLE_INDEPENDENT):
             raise EtidError(
                 f"model option transition_table={self.transition_table!r}: expected "

@@ -199,8 +199,12 @@ def inner_mass(L, mass_per_m, extra_m, floor_kg):
 
 # ---- accelerations of each mode ---------------------------------------------------------------
 def accel_growing_taut(F_ever, F_drag, F_brake, M_T, J, r_reel, a_mass, b_inertia):
-    """GROWING and TAUT: L̈ = (F_ever − F_D − F_C)/(a·M_T + b·J/r²) (eq. 10)."""
-    return (F_ever - F_drag - F_brake) / (a_mass * M_T + b_inertia * J / (r_reel * r_reel))
+    """GROWING and TAUT: L̈ = (F_ever − F_D − F_C)/(a·M_T + b·J/r²) (eq. 10).
+
+    Written as a product with the inverse mass, which depends only on L: the division can
+    start before the forces are known (the exact simulator's step is latency-bound)."""
+    inverse_mass = 1.0 / (a_mass * M_T + b_inertia * J / (r_reel * r_reel))
+    return (F_ever - F_drag - F_brake) * inverse_mass
 
 
 def accel_growing_slack(F_ever, F_drag, F_brake, M_T, c_mass, brake_when_slack):

@@ -142,6 +142,10 @@ class ParameterSet:
 
 
 # ---- reading -------------------------------------------------------------------------------
+_TEXT_KEYS = {"DataFile", "COMP1", "ET_RofL_mode"}
+"""Author keys whose values are text (a hash like ``12e45678`` must not become a number)."""
+
+
 def _number(text: str) -> float | str:
     try:
         return float(text)
@@ -161,7 +165,7 @@ def parse_author_text(text: str, origin: str) -> dict[str, Any]:
         key, value = (s.strip() for s in line.split(":", 1))
         if not key or not value:
             raise EtidError(f"{origin}: line {lineno}: expected 'name : value', got {raw!r}")
-        out[key] = _number(value)
+        out[key] = value if key in _TEXT_KEYS else _number(value)
     return out
 
 
