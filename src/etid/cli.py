@@ -291,7 +291,73 @@ def cmd_fit(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from etid import report
 
-    print(report.fits_table(Path(args.dir) if args.dir else None, markdown=args.markdown))
+    fits = Path(args.dir) if args.dir else None
+    if args.what == "fits":
+        print(report.fits_table(fits, markdown=args.markdown))
+    elif args.what == "params":
+        df = report.parameter_table(report.may_fits(fits), args.data_dir)
+        print(report.markdown(df) if args.markdown else df.to_string(index=False))
+    elif args.what == "compartments":
+        df = report.compartment_table(fits)
+        print(report.markdown(df) if args.markdown else df.to_string(index=False))
+    elif args.what == "gain":
+        df = report.gain_report(fits, args.data_dir, figure=args.out)
+        print(report.markdown(df) if args.markdown else df.to_string(index=False))
+        print(report.gain_summary(df))
+    elif args.what == "fills":
+        from etid import source
+
+        table, results = source.fit_fills(args.data_dir, return_fits=True)
+        cols = [c for c in FILL_COLUMNS if c in table.columns]
+        compact = table[cols]
+        print(report.markdown(compact) if args.markdown else compact.to_string(index=False))
+        print(table.attrs["consistency"]["statement"])
+        cls = source.classification_table(table)
+        print(report.markdown(cls) if args.markdown else cls.to_string(index=False))
+        if args.out:
+            for p in source.fills_figure(results, args.out, data_dir=args.data_dir):
+                print(f"wrote {p}")
+    return 0
+
+
+FILL_COLUMNS = (
+    "trial",
+    "supply_psi",
+    "Psource_gauge",
+    "Psource_gauge_se_ar1",
+    "Rsource",
+    "Rsource_se_ar1",
+    "V_total",
+    "Vhousing_se_ar1",
+    "G_leak",
+    "flow_delay_s",
+    "flow_lag_s",
+    "rmse_P_Pa",
+    "rmse_flow_lpm",
+    "loadline_slope_Pa_s_m3",
+    "rise_30_90_s",
+)
+
+
+def cmd_joint(args: argparse.Namespace) -> int:
+    from etid import report
+    from etid.joint import joint_fit
+    from etid.results import atomic_write_text
+    from etid.trials import load_trial
+
+    fits = report.may_fits(Path(args.dir) if args.dir else None)
+    trials = [load_trial(f.trial_id, args.data_dir) for f in fits]
+    res = joint_fit(fits, trials, cycles=args.cycles, progress=lambda m: print(m, flush=True))
+    out = Path(args.out) if args.out else (Path(args.dir) if args.dir else None)
+    if out is None:
+        from etid.paths import fits_dir
+
+        out = fits_dir() / "joint.json"
+    import json
+
+    atomic_write_text(out, json.dumps(report.jsonable(res.to_dict()), indent=1) + "\n")
+    print(f"wrote {out}")
+    print(report.joint_table(res, as_markdown=args.markdown))
     return 0
 
 
@@ -355,11 +421,30 @@ def build_parser() -> argparse.ArgumentParser:
     _common(s)
     s.set_defaults(func=cmd_fit)
 
-    s = sub.add_parser("report", help="tables of saved fits")
-    s.add_argument("what", choices=("fits",))
+    s = sub.add_parser("report", help="tables (and figures) from the saved fits and the data")
+    s.add_argument(
+        "what",
+        choices=("fits", "params", "compartments", "gain", "fills"),
+        help="fits: errors vs the hand-tuned sets; params: parameters across "
+        "trials; compartments: one vs two; gain: the flow-sensor gain; fills: the "
+        "source from the fixed-volume fills",
+    )
     s.add_argument("--dir", help="folder of fits (default: fits/)")
+    s.add_argument("--out", help="file stem for a figure (gain, fills)")
     s.add_argument("--markdown", action="store_true")
+    _common(s)
     s.set_defaults(func=cmd_report)
+
+    s = sub.add_parser(
+        "joint",
+        help="joint fit of the May trials, parameters shared by tube, rig and brake setting",
+    )
+    s.add_argument("--dir", help="folder of the separate fits (default: fits/)")
+    s.add_argument("--out", help="result file (default: fits/joint.json)")
+    s.add_argument("--cycles", type=int, default=3)
+    s.add_argument("--markdown", action="store_true")
+    _common(s)
+    s.set_defaults(func=cmd_joint)
     return p
 
 

@@ -451,6 +451,7 @@ def fit(
         rmse=rmse,
         cost={"smooth": float(smooth.cost), "exact": float(problem.evaluate(final)[0])},
         sigma=dict(rec.get("sigma", problem.sigma)),
+        weights=dict(problem.weights),
         solver=solver,
         wall_time_s=float(rec["wall_time_s"]),
         version=code_version(),

@@ -160,6 +160,13 @@ class FitOptions:
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
 
 
+def is_start_stop(data: Any) -> bool:
+    """At least two complete growth bursts in the reel speed (:func:`etid.initial.find_bursts`)."""
+    from etid.initial import find_bursts
+
+    return len(find_bursts(data).ends) >= 2
+
+
 def _reel_speed(data: Any) -> np.ndarray:
     """The reel's speed [m/s]: the file's processed derivative, else a finite difference."""
     v = data[L_DOT_REEL].to_numpy(float)
@@ -214,6 +221,9 @@ class FitProblem:
     y: dict[str, np.ndarray] = field(init=False)
     sigma: dict[str, float] = field(init=False)
     sigma_floor: dict[str, float] = field(init=False)
+    weights: dict[str, float] = field(init=False)
+    """Signal weights in force: the options', with the reel speed dropped unless the trial is
+    start-stop (at least two complete growth bursts)."""
 
     def __post_init__(self) -> None:
         data = self.trial.window(self.options.t_end_s).data
@@ -226,6 +236,9 @@ class FitProblem:
             "length": data[L_REEL].to_numpy(float),
             "speed": _reel_speed(data),
         }
+        self.weights = dict(self.options.weight)
+        if not is_start_stop(data):
+            self.weights["speed"] = 0.0  # the speed only carries burst timing
         f = self.options.noise_floor_fraction
         self.sigma_floor = {s: noise_level(v, f) for s, v in self.y.items()}
         self.sigma = dict(self.sigma_floor)
@@ -386,7 +399,7 @@ class FitProblem:
         return dict(self.sigma)
 
     def weighted_cost(self, pred: Mapping[str, np.ndarray]) -> float:
-        w = self.options.weight
+        w = self.weights
         c = 0.0
         for s in SIGNALS:
             if w.get(s, 0.0) == 0.0:

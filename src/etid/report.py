@@ -147,3 +147,152 @@ def markdown(df: pd.DataFrame, floatfmt: str = "{:.4g}") -> str:
                 cells.append(str(v))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def may_fits(directory: Path | None = None) -> list[FitResult]:
+    """Saved fits of the May 2024 eversion trials (the ones with hand-tuned sets)."""
+    return [f for f in load_fits(directory) if f.trial_id.startswith("tube")]
+
+
+def compartment_table(directory: Path | None = None) -> pd.DataFrame:
+    """Two- vs one-compartment fits (``fits/`` and ``fits/one/``): exact RMSE per signal and
+    the summed weighted cost at the two-compartment fit's noise levels."""
+    d = directory or fits_dir()
+    two = {f.trial_id: f for f in load_fits(d)}
+    one = {f.trial_id: f for f in load_fits(d / "one")}
+    rows = []
+    for tid in sorted(set(two) & set(one), key=list(two).index):
+        a, b = two[tid].rmse["exact"], one[tid].rmse["exact"]
+        rows.append(
+            {
+                "trial": tid,
+                "two_P_kPa": a["pressure_kPa"],
+                "one_P_kPa": b["pressure_kPa"],
+                "two_flow_Lmin": a["flow_Lmin"],
+                "one_flow_Lmin": b["flow_Lmin"],
+                "two_L_mm": a["length_mm"],
+                "one_L_mm": b["length_mm"],
+                "two_cost": two[tid].cost["exact"],
+                "one_cost_at_two_sigma": _cost_at(one[tid], two[tid].sigma),
+                "prefers": "",
+            }
+        )
+        r = rows[-1]
+        r["prefers"] = "two" if r["two_cost"] < r["one_cost_at_two_sigma"] else "one"
+    return pd.DataFrame(rows)
+
+
+def _cost_at(fit: FitResult, sigma: dict[str, float]) -> float:
+    """A fit's exact weighted cost evaluated with other noise levels."""
+    from etid.fit import make_problem
+    from etid.problem import FitOptions
+    from etid.trials import load_trial
+
+    pr = make_problem(load_trial(fit.trial_id), FitOptions.from_dict(fit.fit_options))
+    pr.sigma = dict(sigma)
+    return pr.evaluate({**fit.parameters, **fit.nuisance})[0]
+
+
+def gain_report(
+    directory: Path | None = None, data_dir: Path | None = None, figure: str | None = None
+) -> pd.DataFrame:
+    """The flow-sensor gain per trial: mass balance (independent of any fit) beside the
+    fits' estimate with its least-squares standard error."""
+    import numpy as np
+
+    from etid import flowgain
+
+    table = flowgain.gain_table(data_dir)
+    fits = {f.trial_id: f for f in load_fits(directory)}
+    rows = []
+    for r in table.itertuples(index=False):
+        f = fits.get(r.trial)
+        g_fit = f.nuisance["flow_gain"] if f else float("nan")
+        se = float("nan")
+        if f is not None:
+            se = _gain_stderr(f)
+        rows.append(
+            {
+                "trial": r.trial,
+                "campaign": r.campaign,
+                "g_mass_balance": r.value,
+                "g_mb_stderr": r.stderr,
+                "g_mb_syst_low": r.systematic_low,
+                "g_mb_syst_high": r.systematic_high,
+                "g_fit": g_fit,
+                "g_fit_stderr": se,
+                "factor_mass_balance": 1.0 / r.value,
+                "factor_fit": 1.0 / g_fit if np.isfinite(g_fit) else float("nan"),
+            }
+        )
+    out = pd.DataFrame(rows)
+    out.attrs["summary"] = table.attrs.get("summary", {})
+    if figure:
+        for p in flowgain.gain_figure(table, figure, data_dir=data_dir):
+            print(f"wrote {p}")
+    return out
+
+
+def _gain_stderr(fit: FitResult) -> float:
+    """Least-squares standard error of a fit's flow gain (logged = g·f, f from the exact
+    simulation): σ_flow/√Σf²."""
+    import numpy as np
+
+    from etid.fit import make_problem
+    from etid.model import exact
+    from etid.problem import FitOptions
+    from etid.trials import load_trial
+
+    pr = make_problem(load_trial(fit.trial_id), FitOptions.from_dict(fit.fit_options))
+    rows = pr.exact_rows(pr.model_vector(fit.parameters), fit.nuisance["t_start"])
+    f = rows[:, exact.C_FS]
+    resid = pr.y["flow"] - fit.nuisance["flow_gain"] * f
+    s = float(np.sqrt(np.sum(resid**2) / max(len(f) - 1, 1)))
+    return s / float(np.sqrt(np.sum(f**2)))
+
+
+def gain_summary(df: pd.DataFrame) -> str:
+    lines = []
+    for camp, grp in df.groupby("campaign"):
+        lines.append(
+            f"{camp}: mass balance g = {grp['g_mass_balance'].mean():.4f} ± "
+            f"{grp['g_mass_balance'].std(ddof=1):.4f} (factor "
+            f"{grp['factor_mass_balance'].mean():.2f} ± "
+            f"{grp['factor_mass_balance'].std(ddof=1):.2f});"
+            f" fits g = {grp['g_fit'].mean():.4f} ± {grp['g_fit'].std(ddof=1):.4f} (factor "
+            f"{grp['factor_fit'].mean():.2f} ± {grp['factor_fit'].std(ddof=1):.2f})"
+        )
+    return "\n".join(lines)
+
+
+def jsonable(x):
+    from etid.results import _jsonable
+
+    return _jsonable(x)
+
+
+def joint_table(res, as_markdown: bool = False) -> str:
+    """Per-trial exact RMSE of the joint fit beside the separate fits, and shared values."""
+    rows = []
+    for tid, j in res.rmse_joint.items():
+        s = res.rmse_separate[tid]
+        rows.append(
+            {
+                "trial": tid,
+                "joint_P_kPa": j["pressure_kPa"],
+                "sep_P_kPa": s["pressure_kPa"],
+                "joint_flow_Lmin": j["flow_Lmin"],
+                "sep_flow_Lmin": s["flow_Lmin"],
+                "joint_L_mm": j["length_mm"],
+                "sep_L_mm": s["length_mm"],
+            }
+        )
+    df = pd.DataFrame(rows)
+    g = pd.DataFrame([{"group": k, **v} for k, v in res.groups.items()])
+    head = (
+        f"parameters: joint {res.n_parameters_joint}, separate {res.n_parameters_separate}; "
+        f"summed cost joint {res.cost_joint:.4g}, separate {res.cost_separate:.4g}"
+    )
+    if as_markdown:
+        return head + "\n\n" + markdown(df) + "\n\n" + markdown(g)
+    return head + "\n" + df.to_string(index=False) + "\n" + g.to_string(index=False)

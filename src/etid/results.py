@@ -119,6 +119,7 @@ class FitResult:
     version: dict[str, Any]
     created: str
     covariance: list[list[float]] | None = None
+    weights: dict[str, float] = field(default_factory=dict)
     schema: str = SCHEMA
     schema_version: int = SCHEMA_VERSION
     units: dict[str, str] = field(default_factory=dict)

@@ -257,7 +257,7 @@ class ShootingNLP:
             "length": Yk[2, :].T + nu["L_offset"],
             "speed": Yk[3, :].T,
         }
-        w = problem.options.weight
+        w = problem.weights
         res = []
         for sgl in SIGNALS:
             if w.get(sgl, 0.0) == 0.0:
