@@ -41,6 +41,7 @@ from etid.shooting import ShootingNLP, initial_states
 from etid.trials import Trial, load_trial
 
 Progress = Callable[[str], None]
+code_version()  # the code's version as imported (recorded in every result)
 
 
 def _quiet(_: str) -> None:

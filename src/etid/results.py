@@ -8,6 +8,7 @@ so an interrupted run never leaves a half-written result.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import tempfile
@@ -50,8 +51,19 @@ SCHEMA = "etid.fit"
 SCHEMA_VERSION = 1
 
 
+@functools.lru_cache(maxsize=1)
+def _code_version() -> tuple[tuple[str, str | bool | None], ...]:
+    return tuple(_read_code_version().items())
+
+
 def code_version() -> dict[str, str | bool | None]:
-    """etid's version and, when run from a git checkout, the commit (and whether it is dirty)."""
+    """etid's version and, from a git checkout, the commit and whether ``src`` was dirty, as
+    they were when etid's fitting code was imported (``etid.fit`` calls it at import), so a
+    long run does not report a commit made while it was running."""
+    return dict(_code_version())
+
+
+def _read_code_version() -> dict[str, str | bool | None]:
     import subprocess
 
     from etid import __version__
