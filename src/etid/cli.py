@@ -441,7 +441,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--dir", help="folder of the separate fits (default: fits/)")
     s.add_argument("--out", help="result file (default: fits/joint.json)")
-    s.add_argument("--cycles", type=int, default=3)
+    s.add_argument("--cycles", type=int, default=4)
     s.add_argument("--markdown", action="store_true")
     _common(s)
     s.set_defaults(func=cmd_joint)

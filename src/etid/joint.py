@@ -148,7 +148,7 @@ def joint_fit(
     trials: Sequence[Any],
     *,
     cycles: int = 3,
-    maxfev: int = 200,
+    maxfev: int = 500,
     progress: Callable[[str], None] = lambda _: None,
 ) -> JointResult:
     """Refit ``trials`` jointly from their separate ``fits`` (see the module docstring)."""

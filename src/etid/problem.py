@@ -105,6 +105,10 @@ class FitOptions:
     """Also start from the author's hand-tuned set for the trial (off: fits use no hand tuning)."""
 
     def __post_init__(self) -> None:
+        if self.compartments == 1 and "ET_Res_ratio" in self.free and self.preset == PRESET_EVTMOD:
+            # one compartment in the reference's split: Rsource alone feeds it, the ratio has
+            # no effect on the model and is not fitted (it would only echo its start value)
+            object.__setattr__(self, "free", tuple(n for n in self.free if n != "ET_Res_ratio"))
         for n in self.free:
             if REGISTRY[n].role == "nuisance" or not REGISTRY[n].in_model:
                 raise EtidError(f"free parameter {n!r}: expected a model parameter")

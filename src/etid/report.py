@@ -206,19 +206,20 @@ def gain_report(
     fits = {f.trial_id: f for f in load_fits(directory)}
     rows = []
     for r in table.itertuples(index=False):
-        f = fits.get(r.trial)
+        f = fits.get(r.trial_id)
         g_fit = f.nuisance["flow_gain"] if f else float("nan")
         se = float("nan")
         if f is not None:
             se = _gain_stderr(f)
         rows.append(
             {
-                "trial": r.trial,
+                "trial": r.trial_id,
                 "campaign": r.campaign,
                 "g_mass_balance": r.value,
                 "g_mb_stderr": r.stderr,
                 "g_mb_syst_low": r.systematic_low,
                 "g_mb_syst_high": r.systematic_high,
+                "g_mb_no_leak": r.g_no_leak,
                 "g_fit": g_fit,
                 "g_fit_stderr": se,
                 "factor_mass_balance": 1.0 / r.value,
