@@ -30,8 +30,8 @@ from etid.model.backend import bind
 from etid.model.options import TABLE_REFERENCE, ModelOptions
 from etid.params import MODEL_INDEX
 
-FASTMATH = {"arcp"}
-"""Only reciprocal approximation of divisions by loop constants (results agree with the
+FASTMATH = {"arcp", "contract"}
+"""Reciprocals of loop-constant divisors and fused multiply-adds only (results agree with the
 reference to rounding); no reassociation, so comparisons at the thresholds stay exact."""
 
 ph = bind(wrap=numba.njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy"))
