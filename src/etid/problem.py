@@ -88,7 +88,7 @@ class FitOptions:
     n_starts: int = 4
     n_polish: int = 2
     """Nelder–Mead polishes from the best distinct candidates."""
-    n_burst_starts: int = 3
+    n_burst_starts: int = 6
     """Polishes started from the thresholds the data's bursts show (trials with ≥ 2 bursts)."""
     stages: tuple[tuple[float, float, float, int], ...] = (
         (3.0, 5e-3, 1e-2, 60),
