@@ -297,6 +297,9 @@ def cmd_report(args: argparse.Namespace) -> int:
     elif args.what == "params":
         df = report.parameter_table(report.may_fits(fits), args.data_dir)
         print(report.markdown(df) if args.markdown else df.to_string(index=False))
+    elif args.what == "bursts":
+        df = report.burst_table(fits)
+        print(report.markdown(df) if args.markdown else df.to_string(index=False))
     elif args.what == "compartments":
         df = report.compartment_table(fits)
         print(report.markdown(df) if args.markdown else df.to_string(index=False))
@@ -424,10 +427,10 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("report", help="tables (and figures) from the saved fits and the data")
     s.add_argument(
         "what",
-        choices=("fits", "params", "compartments", "gain", "fills"),
-        help="fits: errors vs the hand-tuned sets; params: parameters across "
-        "trials; compartments: one vs two; gain: the flow-sensor gain; fills: the "
-        "source from the fixed-volume fills",
+        choices=("fits", "params", "bursts", "compartments", "gain", "fills"),
+        help="fits: errors vs the hand-tuned sets; params: parameters across trials; bursts: "
+        "growth bursts in data and fits; compartments: one vs two; gain: the flow-sensor "
+        "gain; fills: the source from the fixed-volume fills",
     )
     s.add_argument("--dir", help="folder of fits (default: fits/)")
     s.add_argument("--out", help="file stem for a figure (gain, fills)")

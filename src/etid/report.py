@@ -297,3 +297,31 @@ def joint_table(res, as_markdown: bool = False) -> str:
     if as_markdown:
         return head + "\n\n" + markdown(df) + "\n\n" + markdown(g)
     return head + "\n" + df.to_string(index=False) + "\n" + g.to_string(index=False)
+
+
+def burst_table(directory: Path | None = None) -> pd.DataFrame:
+    """Growth bursts per trial: in the data (reel speed, :func:`etid.initial.find_bursts`) and
+    in the exact simulation of the saved fit (GROWING episodes of its mode)."""
+    import numpy as np
+
+    from etid.initial import find_bursts
+    from etid.simulate import simulate
+    from etid.trials import load_trial
+
+    rows = []
+    for f in load_fits(directory):
+        traj = simulate(
+            f.parameter_set(), t_end=f.window_s[1] - f.nuisance["t_start"], options=f.options()
+        )
+        mode = traj["mode"].to_numpy()
+        starts = int(np.sum((mode[1:] < 2) & (mode[:-1] >= 2)))
+        b = find_bursts(load_trial(f.trial_id).window(f.window_s[1]).data)
+        rows.append(
+            {
+                "trial": f.trial_id,
+                "data_bursts": len(b.onsets),
+                "data_complete_bursts": len(b.ends),
+                "fit_bursts": starts,
+            }
+        )
+    return pd.DataFrame(rows)

@@ -149,3 +149,18 @@ def test_one_compartment_fit_runs() -> None:
     res = fit(make_problem(trial, opts))
     assert res.model_options["compartments"] == 1
     assert np.isfinite(res.rmse["exact"]["pressure_kPa"])
+
+
+def test_reports_read_saved_fits(demo_fit: tuple[FitResult, Path]) -> None:
+    """`etid report fits` and `etid report bursts` read what `etid fit` saved."""
+    from etid import report
+
+    res, path = demo_fit
+    table = report.fits_frame(path.parent)
+    assert list(table["trial"]) == ["demo"]
+    assert table["P_kPa"].iloc[0] == pytest.approx(res.rmse["exact"]["pressure_kPa"])
+    assert "hand_P_kPa" not in table  # no hand-tuned set for the synthetic trial
+    bursts = report.burst_table(path.parent)
+    # the demo's 3.5 s window holds two growth bursts; the fit reproduces both
+    assert int(bursts["data_complete_bursts"].iloc[0]) == 2
+    assert int(bursts["fit_bursts"].iloc[0]) == 2
