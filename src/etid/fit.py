@@ -25,7 +25,7 @@ import numpy as np
 from scipy import optimize
 from scipy.stats import qmc
 
-from etid.constants import KIND_EVERSION, PRESET_EVTMOD
+from etid.constants import KIND_EVERSION, KIND_FIXED_VOLUME, PRESET_EVTMOD
 from etid.errors import EtidError
 from etid.initial import find_bursts, threshold_estimates
 from etid.model import exact
@@ -362,6 +362,11 @@ def make_problem(
     trial: Trial, options: FitOptions | None = None, start: ParameterSet | None = None
 ) -> FitProblem:
     """The fit problem of a trial: rig values known, the options' free parameters free."""
+    if trial.info.kind == KIND_FIXED_VOLUME:
+        raise EtidError(
+            f"trial {trial.id} is a fixed-volume fill (no eversion): its source and volume are "
+            "fitted by `etid report fills` (etid.source), not by `etid fit`"
+        )
     options = options or FitOptions()
     mo = model_options_for(options)
     base = base_parameter_set(trial, mo, dict(options.fixed))

@@ -10,6 +10,7 @@ log-scaled parameters); reports are in physical units.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from collections.abc import Mapping, Sequence
@@ -164,6 +165,28 @@ class FitOptions:
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
 
 
+@functools.lru_cache(maxsize=8)
+def brake_torque_prior(friction: str | None) -> tuple[float, float] | None:
+    """The prior range of the brake torque [N·m] for a friction setting
+    (``experiments/rig.toml``, ``[brake_torque_prior]``), or None."""
+    import tomllib
+
+    from etid.paths import experiments_dir
+
+    path = experiments_dir() / "rig.toml"
+    try:
+        table = tomllib.loads(path.read_text()).get("brake_torque_prior", {})
+    except (OSError, tomllib.TOMLDecodeError):
+        return None
+    value = table.get(friction) if friction else None
+    if value is None:
+        return None
+    lo, hi = (float(v) for v in value)
+    if not (0 <= lo < hi):
+        raise EtidError(f"{path}: brake_torque_prior.{friction} = {value!r}: expected [lo, hi]")
+    return lo, hi
+
+
 def is_start_stop(data: Any) -> bool:
     """At least two complete growth bursts in the reel speed (:func:`etid.initial.find_bursts`)."""
     from etid.initial import find_bursts
@@ -263,6 +286,10 @@ class FitProblem:
     def bounds(self, name: str) -> tuple[float, float]:
         if name == "flow_gain":
             return tuple(self.trial.info.flow_gain_prior)
+        if name == "Tau_coulomb" and self.options.bounds == BOUNDS_TABLE:
+            prior = brake_torque_prior(self.trial.info.friction)
+            if prior is not None:
+                return prior
         return REGISTRY[name].bounds_for(self.options.bounds)
 
     @staticmethod

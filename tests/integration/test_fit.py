@@ -164,3 +164,12 @@ def test_reports_read_saved_fits(demo_fit: tuple[FitResult, Path]) -> None:
     # the demo's 3.5 s window holds two growth bursts; the fit reproduces both
     assert int(bursts["data_complete_bursts"].iloc[0]) == 2
     assert int(bursts["fit_bursts"].iloc[0]) == 2
+
+
+@pytest.mark.data
+def test_fit_refuses_a_fixed_volume_fill(
+    data_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["fit", "--trial", "jul23_fill_lo", "--data-dir", str(data_dir)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "etid report fills" in err[0]
