@@ -88,6 +88,17 @@ def _runs(x: pd.Series) -> list[int]:
     return v[keep].tolist()
 
 
+def _golden_and_simulated(
+    reference_dir: Path, index: dict[str, dict], name: str
+) -> tuple[object, pd.DataFrame, pd.DataFrame]:
+    """The golden set's parameters, its trajectory, and etid's run of it on the same grid."""
+    entry = index[name]
+    ps = read_parameter_file(reference_dir / f"{name}.params.json")
+    golden = pd.read_csv(reference_dir / f"{name}.csv")
+    sim = simulate(ps, t_end=T_END_S, dt=entry["dt"], record_every=entry["every_nth_step"])
+    return ps, golden, sim
+
+
 def test_thirty_golden_sets(index: dict[str, dict]) -> None:
     assert len(index) == 30
     assert sorted(index) == NAMES
@@ -98,9 +109,7 @@ def test_reproduces_golden_trajectory(
     reference_dir: Path, index: dict[str, dict], name: str
 ) -> None:
     entry = index[name]
-    ps = read_parameter_file(reference_dir / f"{name}.params.json")
-    golden = pd.read_csv(reference_dir / f"{name}.csv")
-    sim = simulate(ps, t_end=T_END_S, dt=entry["dt"], record_every=entry["every_nth_step"])
+    ps, golden, sim = _golden_and_simulated(reference_dir, index, name)
 
     assert len(sim) == len(golden) == entry["rows"]
     np.testing.assert_allclose(sim["t"], golden["t"], rtol=0, atol=1e-9)
@@ -123,10 +132,7 @@ def test_reproduces_golden_trajectory(
 def test_reproduces_golden_to_print_precision(
     reference_dir: Path, index: dict[str, dict], name: str
 ) -> None:
-    entry = index[name]
-    ps = read_parameter_file(reference_dir / f"{name}.params.json")
-    golden = pd.read_csv(reference_dir / f"{name}.csv")
-    sim = simulate(ps, t_end=T_END_S, dt=entry["dt"], record_every=entry["every_nth_step"])
+    ps, golden, sim = _golden_and_simulated(reference_dir, index, name)
     p_golden = golden["P_C2" if ps.structure["compartments"] == 2 else "P_C1"]
     assert _max_abs(sim["L"], golden["L"]) <= TIGHT_L_M
     assert _max_abs(sim["P_sensor"], p_golden) <= TIGHT_P_PA
@@ -138,10 +144,7 @@ def test_golden_conventions(reference_dir: Path, index: dict[str, dict], name: s
     """Conventions the data README documents, seen in the simulator's own columns: L(0) =
     2.5 mm, no SLACK, one-compartment runs start below atmosphere (P(0) ≈ 92 kPa after the
     first step), V_C1 = Vhousing in the golden file."""
-    entry = index[name]
-    ps = read_parameter_file(reference_dir / f"{name}.params.json")
-    golden = pd.read_csv(reference_dir / f"{name}.csv")
-    sim = simulate(ps, t_end=T_END_S, dt=entry["dt"], record_every=entry["every_nth_step"])
+    ps, golden, sim = _golden_and_simulated(reference_dir, index, name)
     assert sim["L"].iloc[0] == pytest.approx(0.0025)
     assert not set(sim["mode"].unique()) & {1, 3}
     assert np.allclose(golden["V_C1"], ps["Vhousing"])
