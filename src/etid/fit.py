@@ -77,14 +77,20 @@ def screen(problem: FitProblem, rng: np.random.Generator) -> list[tuple[float, d
         if "PBA_static" in c and "PHalt_dyn" in c and c["PBA_static"] - c["PHalt_dyn"] < gap:
             lo = problem.bounds("PHalt_dyn")[0]
             c["PHalt_dyn"] = max(lo, c["PBA_static"] - gap - 0.5 * abs(c["PHalt_dyn"] - lo))
+    return score_batch(problem, [c for c in cands if _gap_ok(problem, c)], 0.0)
+
+
+def score_batch(
+    problem: FitProblem, cands: list[dict[str, float]], t_start: float
+) -> list[tuple[float, dict[str, float]]]:
+    """Exact-simulator costs of candidate values in one parallel batch, offsets and gain
+    profiled out, best first; candidates whose run is not finite are dropped."""
     P = np.stack([problem.model_vector(c) for c in cands])
-    rows = problem.exact_rows_batch(P, 0.0)
+    rows = problem.exact_rows_batch(P, t_start)
     out = []
     for c, p, r in zip(cands, P, rows, strict=True):
-        if not _gap_ok(problem, c):
-            continue
         P_atm = p[MODEL_INDEX["Patm"]]
-        nu = problem.profile_nuisance(r, P_atm, 0.0)
+        nu = problem.profile_nuisance(r, P_atm, t_start, c)
         cost = problem.weighted_cost(problem.predictions(r, P_atm, nu))
         if np.isfinite(cost) and np.all(np.isfinite(r[:, C_PSENS])):
             out.append((cost, {**c, **{k: nu[k] for k in problem.nuisance}}))
@@ -194,17 +200,7 @@ def burst_polish(
         cands.append(
             {**values, **est, **{k: float(problem.from_z(k, z[i])) for i, k in enumerate(others)}}
         )
-    t0 = float(values.get("t_start", 0.0))
-    P = np.stack([problem.model_vector(c) for c in cands])
-    rows = problem.exact_rows_batch(P, t0)
-    scored = []
-    for c, p, r in zip(cands, P, rows, strict=True):
-        P_atm = p[MODEL_INDEX["Patm"]]
-        nu = problem.profile_nuisance(r, P_atm, t0, c)
-        cost = problem.weighted_cost(problem.predictions(r, P_atm, nu))
-        if np.isfinite(cost):
-            scored.append((cost, {**c, **{k: nu[k] for k in problem.nuisance}}))
-    scored.sort(key=lambda x: x[0])
+    scored = score_batch(problem, cands, float(values.get("t_start", 0.0)))
     out = []
     for _, v in scored[:n]:
         first = polish(problem, v, maxfev // 2, min_gap_Pa=held_gap)

@@ -15,7 +15,7 @@ setting's, one trial's own) is minimised with Nelder–Mead (SciPy) over the tri
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any
@@ -84,17 +84,18 @@ class JointProblem:
             pr.sigma = dict(f.sigma)  # the separate fit's noise levels
             self.problems[t.id] = pr
             self.values[t.id] = {**{n: f.parameters[n] for n in pr.free}, **f.nuisance}
-        self.groups: dict[str, dict[str, float]] = {}
         self.members: dict[str, list[str]] = {}
+        names_of: dict[str, tuple[str, ...]] = {}
         for kind, names in SHARING.items():
             for t in self.trials:
                 key = group_key(kind, t)
                 self.members.setdefault(key, []).append(t.id)
-                self.groups.setdefault(key, {n: [] for n in names})  # type: ignore[misc]
-                for n in names:
-                    self.groups[key][n].append(self.values[t.id][n])  # type: ignore[union-attr]
-        for key, vals in self.groups.items():
-            self.groups[key] = {n: float(np.median(v)) for n, v in vals.items()}  # type: ignore[arg-type]
+                names_of[key] = names
+        # start each group at the median of its trials' separate fits
+        self.groups: dict[str, dict[str, float]] = {
+            key: {n: float(np.median([self.values[t][n] for t in tids])) for n in names_of[key]}
+            for key, tids in self.members.items()
+        }
         for key in self.groups:
             self._apply(key)
 
@@ -196,7 +197,3 @@ def joint_fit(
         version=code_version(),
         created=datetime.now(UTC).isoformat(timespec="seconds"),
     )
-
-
-def values_table(result: JointResult) -> Mapping[str, Mapping[str, float]]:
-    return result.groups

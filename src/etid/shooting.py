@@ -14,6 +14,7 @@ mode half-way between GROWING and STUCK.
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -29,6 +30,8 @@ from etid.params import MODEL_INDEX, MODEL_NAMES, REGISTRY
 from etid.problem import SIGNALS, FitProblem
 
 OUTPUTS = ("P_sensor", "f_source", "L", "L_dot")
+ENV_IPOPT_PRINT = "ETID_IPOPT_PRINT"
+"""IPOPT's print level (0–12) for debugging a stage; 0 by default."""
 GAP_WIDTHS = 4.0
 """Minimum threshold gap in smoothing widths of the pressure switching surfaces."""
 FEASIBLE_VIOLATION = 1e-2
@@ -300,7 +303,7 @@ class ShootingNLP:
             ["hess_gamma_x_x"],
         )
         opts = {
-            "ipopt.print_level": int(__import__("os").environ.get("ETID_IPOPT_PRINT", "0")),
+            "ipopt.print_level": int(os.environ.get(ENV_IPOPT_PRINT, "0")),
             "print_time": 0,
             "ipopt.max_iter": int(max_iter),
             "ipopt.tol": 1e-7,
