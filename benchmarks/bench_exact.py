@@ -41,8 +41,8 @@ import numpy as np
 from etid import __version__
 from etid.errors import DataNotFoundError
 from etid.model import exact
+from etid.model.registry import FREE_NAMES, REGISTRY
 from etid.parameter_sets import ParameterSet, parameter_set, read_parameter_file
-from etid.params import FREE_NAMES, REGISTRY
 from etid.simulate import n_steps_for, recorded_steps, simulate, simulate_batch
 
 T_END_S = 8.0
@@ -111,7 +111,7 @@ def main(argv: list[str] | None = None) -> str:
     n = n_steps_for(T_END_S, DT_S)
     rec = recorded_steps(n, DT_S, RECORD_EVERY)
     p = np.ascontiguousarray(ps.model_vector())
-    o = exact.encode_options(opts)
+    o = opts.encoded()
     L_tab, R_tab = opts.radius_arrays()
     out = np.zeros((len(rec), exact.N_COLUMNS))
 

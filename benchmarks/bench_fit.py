@@ -36,9 +36,9 @@ def main() -> None:
     args = ap.parse_args()
 
     from etid import __version__
-    from etid.batch import fit_and_save, fit_many
+    from etid.fitting.batch import fit_and_save, fit_many
+    from etid.fitting.problem import FitOptions
     from etid.parameter_sets import parameter_set
-    from etid.problem import FitOptions
     from etid.simulate import simulate
     from etid.trials import load_trial
 

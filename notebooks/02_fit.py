@@ -28,9 +28,9 @@ matplotlib.use("Agg")
 
 from etid import paths
 from etid.errors import DataNotFoundError
-from etid.fit import fit, make_problem
-from etid.plot import six_panel
-from etid.problem import FitOptions
+from etid.fitting.fit import fit, make_problem
+from etid.fitting.problem import FitOptions
+from etid.report.figures.six_panel import six_panel
 from etid.simulate import simulate
 from etid.trials import load_trial
 

@@ -11,14 +11,15 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
+from etid.data import read_recording
 from etid.parameter_sets import ParameterSet, parameter_set, read_parameter_file
 from etid.simulate import simulate, simulate_batch
-from etid.trials import load_trial, read_recording
+from etid.trials import load_trial
 
 
 def fit_trial(*args, **kwargs):
     """Fit a trial (``etid fit --trial ID``); see :func:`etid.fit.fit_trial`."""
-    from etid.fit import fit_trial as _fit_trial
+    from etid.fitting.fit import fit_trial as _fit_trial
 
     return _fit_trial(*args, **kwargs)
 

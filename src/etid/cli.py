@@ -44,7 +44,8 @@ def _trial_source(p: argparse.ArgumentParser, required: bool = False) -> None:
 
 
 def _load_trial(args: argparse.Namespace):
-    from etid.trials import load_trial, read_recording
+    from etid.data import read_recording
+    from etid.trials import load_trial
 
     if getattr(args, "data", None):
         return read_recording(args.data, rig=args.rig)
@@ -67,7 +68,7 @@ def _default_set(trial, args: argparse.Namespace, compartments: int | None = Non
 
 
 def _nuisance_for(trial, params):
-    from etid.sensors import author_nuisance, nuisance_values
+    from etid.model.sensors import author_nuisance, nuisance_values
 
     if trial is not None and trial.id == DEMO_TRIAL:
         return nuisance_values(params.values)
@@ -77,7 +78,7 @@ def _nuisance_for(trial, params):
 
 # ---- commands ------------------------------------------------------------------------------
 def cmd_trials(args: argparse.Namespace) -> int:
-    from etid.trials import trials_table
+    from etid.data import trials_table
 
     df = trials_table()
     with pd.option_context(
@@ -92,14 +93,14 @@ def cmd_trials(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from etid.trials import check_recording
+    from etid.data import check_recording
 
     print(check_recording(args.file, rig=args.rig))
     return 0
 
 
 def cmd_params(args: argparse.Namespace) -> int:
-    from etid.params import REGISTRY
+    from etid.model.registry import REGISTRY
 
     if args.set:
         from etid.parameter_sets import parameter_set
@@ -139,9 +140,10 @@ def _options(params, args: argparse.Namespace):
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from etid._io import atomic_write_text
+    from etid.fitting.result import FitResult
+    from etid.model.sensors import data_in_model_units, measured
     from etid.parameter_sets import parameter_set
-    from etid.results import FitResult, atomic_write_text
-    from etid.sensors import data_in_model_units, measured
     from etid.simulate import simulate
 
     trial = _load_trial(args)
@@ -208,7 +210,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _plot(traj, trial, params, nu, stem, title=None, extra=()) -> list[Path]:
-    from etid.plot import save_figure, six_panel
+    from etid.report.figures.six_panel import save_figure, six_panel
 
     fig, _ = six_panel(traj, trial, params, nu, title=title, extra_sims=extra)
     paths = save_figure(fig, stem)
@@ -235,7 +237,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _fit_options(args: argparse.Namespace):
-    from etid.problem import FitOptions
+    from etid.fitting.problem import FitOptions
 
     kw = {
         "compartments": 1 if args.model == "one" else 2,
@@ -259,7 +261,7 @@ def _fit_options(args: argparse.Namespace):
 
 
 def cmd_fit(args: argparse.Namespace) -> int:
-    from etid import batch
+    from etid.fitting import batch
 
     options = _fit_options(args)
     out_dir = Path(args.out_dir) if args.out_dir else None
@@ -289,7 +291,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from etid import report
+    from etid.report import tables as report
 
     fits = Path(args.dir) if args.dir else None
     if args.what == "fits":
@@ -308,7 +310,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         print(report.markdown(df) if args.markdown else df.to_string(index=False))
         print(report.gain_summary(df))
     elif args.what == "fills":
-        from etid import source
+        from etid.analysis import fills as source
 
         table, results = source.fit_fills(args.data_dir, return_fits=True)
         cols = [c for c in FILL_COLUMNS if c in table.columns]
@@ -343,9 +345,9 @@ FILL_COLUMNS = (
 
 
 def cmd_joint(args: argparse.Namespace) -> int:
-    from etid import report
-    from etid.joint import joint_fit
-    from etid.results import atomic_write_text
+    from etid._io import atomic_write_text, jsonable
+    from etid.fitting.joint import joint_fit
+    from etid.report import tables as report
     from etid.trials import load_trial
 
     fits = report.may_fits(Path(args.dir) if args.dir else None)
@@ -358,7 +360,7 @@ def cmd_joint(args: argparse.Namespace) -> int:
         out = fits_dir() / "joint.json"
     import json
 
-    atomic_write_text(out, json.dumps(report.jsonable(res.to_dict()), indent=1) + "\n")
+    atomic_write_text(out, json.dumps(jsonable(res.to_dict()), indent=1) + "\n")
     print(f"wrote {out}")
     print(report.joint_table(res, as_markdown=args.markdown))
     return 0

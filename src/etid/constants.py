@@ -96,7 +96,13 @@ SPLIT_HOUSING = "housing"  # seed §6.2: compartment 1 = housing, 2 = everted tu
 SPLIT_SUPPLY_LINE = "supply_line"  # reference code COMP1=supply_tubing: 1 = line, 2 = housing+tube
 SWITCH_PRESSURE = "pressure"  # seed eq. 19
 SWITCH_FORCE = "force"  # seed eq. 20
+TABLE_REFERENCE = "reference"  # the reference code's four-state transition table
+TABLE_INDEPENDENT = "independent"  # seed eqs. 19 and 21: both state variables independently
+SPLITS = (SPLIT_HOUSING, SPLIT_SUPPLY_LINE)
+SWITCHINGS = (SWITCH_PRESSURE, SWITCH_FORCE)
+TRANSITION_TABLES = (TABLE_REFERENCE, TABLE_INDEPENDENT)
 RADIUS_PROFILES = ("constant", "box", "constrict", "gap", "ramp", "table")
+"""Choices of the model options; the simulators see each as its index in these tuples."""
 
 PRESET_SEED = "seed"
 PRESET_EVTMOD = "evtmod"

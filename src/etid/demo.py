@@ -29,9 +29,9 @@ from etid.constants import (
     TRIAL_COLUMNS,
     T,
 )
+from etid.model.registry import REGISTRY
+from etid.model.sensors import measured, nuisance_values
 from etid.parameter_sets import parameter_set
-from etid.params import REGISTRY
-from etid.sensors import measured, nuisance_values
 
 DEMO_SEED = 20240523
 DEMO_DURATION_S = 6.0
@@ -71,7 +71,7 @@ def demo_data(seed: int = DEMO_SEED) -> pd.DataFrame:
 
 @lru_cache(maxsize=1)
 def _demo_cached():
-    from etid.trials import Trial, TrialInfo, data_sha256
+    from etid.data import Trial, TrialInfo, data_sha256
 
     data = demo_data()
     info = TrialInfo(

@@ -9,12 +9,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from etid.batch import fit_and_save, fit_many, is_current
 from etid.cli import main
-from etid.fit import fit, make_problem
+from etid.fitting.batch import fit_and_save, fit_many, is_current
+from etid.fitting.fit import fit, make_problem
+from etid.fitting.problem import FitOptions
+from etid.fitting.result import FitResult
 from etid.parameter_sets import parameter_set
-from etid.problem import FitOptions
-from etid.results import FitResult
 from etid.trials import load_trial
 
 TRUTH = parameter_set("demo")
@@ -153,7 +153,7 @@ def test_one_compartment_fit_runs() -> None:
 
 def test_reports_read_saved_fits(demo_fit: tuple[FitResult, Path]) -> None:
     """`etid report fits` and `etid report bursts` read what `etid fit` saved."""
-    from etid import report
+    from etid.report import tables as report
 
     res, path = demo_fit
     table = report.fits_frame(path.parent)

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from etid import flowgain
+from etid.analysis import flowgain
 from etid.constants import (
     FLOW,
     KIND_SYNTHETIC,
@@ -23,11 +23,11 @@ from etid.constants import (
     TRIAL_COLUMNS,
     T,
 )
+from etid.data import Trial, TrialInfo
+from etid.model.registry import REGISTRY
+from etid.model.sensors import measured, nuisance_values
 from etid.parameter_sets import parameter_set
-from etid.params import REGISTRY
-from etid.sensors import measured, nuisance_values
 from etid.simulate import simulate
-from etid.trials import Trial, TrialInfo
 
 pytestmark = pytest.mark.data
 

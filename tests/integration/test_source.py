@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from etid import source
+from etid.analysis import fills as source
 from etid.constants import (
     FLOW,
     KIND_FIXED_VOLUME,
@@ -22,11 +22,11 @@ from etid.constants import (
     TRIAL_COLUMNS,
     T,
 )
+from etid.data import Trial, TrialInfo
 from etid.model.options import preset
+from etid.model.registry import REGISTRY
 from etid.parameter_sets import ParameterSet
-from etid.params import REGISTRY
 from etid.simulate import simulate
-from etid.trials import Trial, TrialInfo
 
 pytestmark = pytest.mark.data
 

@@ -36,8 +36,8 @@ from etid.constants import (
 )
 from etid.errors import EtidError
 from etid.model.options import ModelOptions, preset
+from etid.model.registry import FREE_NAMES, REGISTRY
 from etid.parameter_sets import ParameterSet, parameter_set
-from etid.params import FREE_NAMES, REGISTRY
 from etid.simulate import simulate, simulate_batch
 
 PROPERTY_SETTINGS = settings(max_examples=40, deadline=None, derandomize=True, database=None)

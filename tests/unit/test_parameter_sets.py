@@ -12,14 +12,14 @@ import pytest
 
 from etid.constants import SPLIT_HOUSING, SPLIT_SUPPLY_LINE
 from etid.errors import EtidError
+from etid.model.registry import REGISTRY
+from etid.model.sensors import AUTHOR_ATMOSPHERE_PA
 from etid.parameter_sets import (
     BUILTIN,
     ParameterSet,
     parameter_set,
     read_parameter_file,
 )
-from etid.params import REGISTRY
-from etid.sensors import AUTHOR_ATMOSPHERE_PA
 
 # seed §3 (Baseline Parameter Values), SI
 BASELINE = {

@@ -12,7 +12,6 @@ import pytest
 from matplotlib.figure import Figure
 from matplotlib.text import Annotation
 
-from etid import sensors
 from etid.constants import (
     FLOW,
     L_DOT_REEL,
@@ -25,8 +24,9 @@ from etid.constants import (
     T,
 )
 from etid.errors import EtidError
+from etid.model import sensors
 from etid.parameter_sets import parameter_set
-from etid.plot import MODE_LABELS, SIM_COLOR, save_figure, six_panel
+from etid.report.figures.six_panel import MODE_LABELS, SIM_COLOR, save_figure, six_panel
 from etid.simulate import simulate
 
 GAIN = 0.1

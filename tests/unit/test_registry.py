@@ -10,7 +10,7 @@ import pytest
 
 from etid.constants import ROLE_FREE, ROLE_KNOWN, ROLE_NUISANCE, ROLES
 from etid.errors import EtidError
-from etid.params import (
+from etid.model.registry import (
     FREE_NAMES,
     MODEL_INDEX,
     MODEL_NAMES,

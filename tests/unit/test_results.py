@@ -11,17 +11,11 @@ from pathlib import Path
 
 import pytest
 
+from etid._io import atomic_write_bytes, atomic_write_text, code_version
 from etid.errors import EtidError
+from etid.fitting.result import SCHEMA, SCHEMA_VERSION, FitResult
 from etid.model.options import preset
 from etid.parameter_sets import parameter_set
-from etid.results import (
-    SCHEMA,
-    SCHEMA_VERSION,
-    FitResult,
-    atomic_write_bytes,
-    atomic_write_text,
-    code_version,
-)
 
 
 def make_result(**over) -> FitResult:

@@ -36,9 +36,9 @@ import numpy as np
 import pytest
 
 from etid.model import backend, exact, physics
+from etid.model.registry import MODEL_INDEX, MODEL_NAMES, REGISTRY
 from etid.model.smooth import Smoothing, SmoothModel, smooth_primitives
 from etid.parameter_sets import parameter_set
-from etid.params import MODEL_INDEX, MODEL_NAMES, REGISTRY
 from etid.simulate import simulate
 
 WINDOW_S = 6.0

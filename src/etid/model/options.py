@@ -24,7 +24,8 @@ Two presets:
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields, replace
+from collections import namedtuple
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -36,13 +37,20 @@ from etid.constants import (
     RADIUS_PROFILES,
     SPLIT_HOUSING,
     SPLIT_SUPPLY_LINE,
+    SPLITS,
     SWITCH_FORCE,
     SWITCH_PRESSURE,
+    SWITCHINGS,
+    TABLE_INDEPENDENT,
+    TABLE_REFERENCE,
+    TRANSITION_TABLES,
 )
 from etid.errors import EtidError
 
-TABLE_REFERENCE = "reference"  # the reference code's four-state transition table
-TABLE_INDEPENDENT = "independent"  # seed eqs. 19 and 21: both state variables independently
+
+def _choice(default: str, choices: tuple[str, ...]) -> Any:
+    """A string option; the simulators see its index in ``choices``."""
+    return field(default=default, metadata={"choices": choices})
 
 
 @dataclass(frozen=True)
@@ -51,14 +59,16 @@ class ModelOptions:
 
     compartments: int = 2
     """1: housing and tube at one pressure (seed eqs. 1–5); 2: two compartments (section 6.2)."""
-    split: str = SPLIT_SUPPLY_LINE
+    split: str = _choice(SPLIT_SUPPLY_LINE, SPLITS)
     """``housing``: C1 = housing, C2 = everted tube (seed §6.2); ``supply_line``: C1 = supply line
     (``Vsupply_fraction × Vhousing``), C2 = housing + tube (reference ``COMP1=supply_tubing``)."""
-    switching: str = SWITCH_PRESSURE
+    switching: str = _choice(SWITCH_PRESSURE, SWITCHINGS)
     """``pressure``: thresholds on the drive pressure (eq. 19); ``force``: on F_ever (eq. 20)."""
-    radius_profile: str = "constant"
+    radius_profile: str = _choice("constant", RADIUS_PROFILES)
     """R(L): constant, box, constrict, gap, ramp or table (``radius_table``)."""
-    radius_table: tuple[tuple[float, float], ...] | None = None
+    radius_table: tuple[tuple[float, float], ...] | None = field(
+        default=None, metadata={"encoded": False}
+    )
     """(L [m], R [m]) breakpoints of a user radius profile, linearly interpolated."""
 
     payout_ratio: float = 2.0
@@ -67,7 +77,9 @@ class ModelOptions:
     """Inner tubing mass ``M_T = (L + extra)·et_MPM`` (seed: 0; reference: 0.4 m)."""
     inner_mass_min_kg: float = 0.0
     """Floor on M_T so that the slack equation stays finite at L = 0 (seed preset only)."""
-    taut_mass_coeffs: tuple[float, float] = (2.0, 2.0)
+    taut_mass_coeffs: tuple[float, float] = field(
+        default=(2.0, 2.0), metadata={"encoded_as": ("taut_mass_coeff", "taut_inertia_coeff")}
+    )
     """Growing and taut: ``L̈ = F/(a·M_T + b·J/r²)`` with (a, b) (seed eq. 10: ½, 1; ref.: 2, 2)."""
     slack_mass_coeff: float = 2.0
     """Growing and slack: ``L̈ = F/(c·M_T)`` (seed eq. 8: ½; reference: 2)."""
@@ -81,7 +93,7 @@ class ModelOptions:
     """End-stop scale ``½(Psource − Patm)·πR²`` (reference) or ``Psource·πR²`` (seed eq. 17)."""
     switch_on_previous_pressure: bool = True
     """Decide GROWING/STUCK on the previous step's drive pressure (reference) or the current one."""
-    transition_table: str = TABLE_REFERENCE
+    transition_table: str = _choice(TABLE_REFERENCE, TRANSITION_TABLES)
     """``reference``: the reference code's four-state table; ``independent``: eqs. 19 and 21."""
     slack_threshold_m: float = 0.001
     """Crumple length above which the reel is SLACK (reference: 1 mm; seed eq. 21: 0, taken as
@@ -171,6 +183,41 @@ class ModelOptions:
             return np.zeros(2), np.ones(2)
         tab = np.asarray(self.radius_table, float)
         return tab[:, 0].copy(), tab[:, 1].copy()
+
+    def encoded(self) -> OptionVector:
+        """The options as the simulators see them (:data:`OptionVector`): numbers and flags as
+        they are, a choice as its index in its choices, a pair as two named numbers."""
+        values: list[Any] = []
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not f.metadata.get("encoded", True):
+                continue
+            if "choices" in f.metadata:
+                values.append(f.metadata["choices"].index(v))
+            elif "encoded_as" in f.metadata:
+                values.extend(float(x) for x in v)
+            elif isinstance(v, bool):
+                values.append(v)
+            elif isinstance(v, int):
+                values.append(v)
+            else:
+                values.append(float(v))
+        return OptionVector(*values)
+
+
+def _encoded_names() -> list[str]:
+    names: list[str] = []
+    for f in fields(ModelOptions):
+        if not f.metadata.get("encoded", True):
+            continue
+        names.extend(f.metadata.get("encoded_as", (f.name,)))
+    return names
+
+
+OptionVector = namedtuple("OptionVector", _encoded_names(), module=__name__)
+"""The model options as the compiled kernel and the smooth model read them (``o.split``,
+``o.taut_mass_coeff``, ...), generated from :class:`ModelOptions`' fields: a new option is one
+field there and nothing else."""
 
 
 EVTMOD = ModelOptions()

@@ -25,23 +25,31 @@ Units: SI throughout (m, s, Pa absolute unless named gauge, m³, mol, N, kg).
 
 from __future__ import annotations
 
+from collections import namedtuple
 from math import pi
 
-# ---- radius-profile codes (ModelOptions.radius_profile) ----------------------------------------
-PROFILE_CONSTANT = 0
-PROFILE_BOX = 1
-PROFILE_CONSTRICT = 2
-PROFILE_GAP = 3
-PROFILE_RAMP = 4
-PROFILE_TABLE = 5
-PROFILE_CODES = {
-    "constant": PROFILE_CONSTANT,
-    "box": PROFILE_BOX,
-    "constrict": PROFILE_CONSTRICT,
-    "gap": PROFILE_GAP,
-    "ramp": PROFILE_RAMP,
-    "table": PROFILE_TABLE,
-}
+from etid.constants import (
+    RADIUS_PROFILES,
+    SPLIT_SUPPLY_LINE,
+    SPLITS,
+    SWITCH_FORCE,
+    SWITCHINGS,
+    TABLE_REFERENCE,
+    TRANSITION_TABLES,
+)
+from etid.model.registry import PARAM
+
+# ---- codes of the option choices (ModelOptions.encoded: a choice is its index) ------------------
+PROFILE_CONSTANT = RADIUS_PROFILES.index("constant")
+PROFILE_BOX = RADIUS_PROFILES.index("box")
+PROFILE_CONSTRICT = RADIUS_PROFILES.index("constrict")
+PROFILE_GAP = RADIUS_PROFILES.index("gap")
+PROFILE_RAMP = RADIUS_PROFILES.index("ramp")
+PROFILE_TABLE = RADIUS_PROFILES.index("table")
+PROFILE_CODES = {name: i for i, name in enumerate(RADIUS_PROFILES)}
+CODE_SUPPLY_LINE = SPLITS.index(SPLIT_SUPPLY_LINE)
+CODE_FORCE_SWITCHING = SWITCHINGS.index(SWITCH_FORCE)
+CODE_REFERENCE_TABLE = TRANSITION_TABLES.index(TABLE_REFERENCE)
 
 # ---- typical scales of the switching arguments (the smooth model's widths are multiples) ------
 SCALE_PRESSURE_PA = 100.0
@@ -184,12 +192,21 @@ def brake_force(tau_coulomb, r_reel):
 def end_stop_force(L, L_max, exponent, P_source, P_atm, A, half_gauge):
     """F_end = (L/Lmax)^n × scale [N] (eq. 17): scale Psource·A (seed) or ½(Psource − Patm)·A."""
     scale = 0.5 * (P_source - P_atm) * A if half_gauge else P_source * A
+    n = int(exponent)
+    if n == exponent:  # an integer exponent: repeated multiplication, much faster than pow
+        return (L / L_max) ** n * scale
     return (L / L_max) ** exponent * scale
 
 
+def viscous_coefficient(L, K_drag, K2_drag):
+    """2(K_D + L·K_2D) [N·s/m]: the viscous drag per unit growth speed (eq. 16); the material
+    moves at 2L̇."""
+    return 2.0 * (K_drag + L * K2_drag)
+
+
 def drag_force(L, L_dot, K_drag, K2_drag, F_end):
-    """F_D = max(2(K_D + L·K_2D)·L̇, F_end) [N] (eq. 16); material moves at 2L̇."""
-    return smax(2.0 * (K_drag + L * K2_drag) * L_dot, F_end, SCALE_FORCE_N)
+    """F_D = max(2(K_D + L·K_2D)·L̇, F_end) [N] (eq. 16)."""
+    return smax(viscous_coefficient(L, K_drag, K2_drag) * L_dot, F_end, SCALE_FORCE_N)
 
 
 def inner_mass(L, mass_per_m, extra_m, floor_kg):
@@ -270,3 +287,172 @@ def pressure_thresholds(L, L0, PBA_static, PHalt_dyn, taper, lock_fraction):
 def force_thresholds(L, F_halt0, F_break0, dF1dL):
     """(F_breakaway, F_stuck) [N] of the force-switching alternative (eq. 20)."""
     return F_break0 - 0.5 * dF1dL * L, F_halt0 + 0.5 * dF1dL * L
+
+
+# ---- the model assembled (once, for both backends) ---------------------------------------------
+Algebra = namedtuple(
+    "Algebra",
+    [
+        "V_C1",  # compartment volumes [m³] (seed §6.2; one compartment: V_C1 + V_C2 is the system)
+        "V_C2",
+        "P_C1",  # compartment pressures [Pa abs] (eqs. 5, 28, 29)
+        "P_C2",
+        "P_drive",  # the pressure at the tip [Pa abs]
+        "P_sensor",  # the pressure the rig's sensor reads [Pa abs]
+        "A",  # tip face area [m²] (eq. 2)
+        "F_ever",  # eversion force [N] (eq. 6)
+        "P_breakaway",  # pressure thresholds at L [Pa] (eq. 19)
+        "P_stuck",
+        "x_switch",  # the switching variable: P_drive (eq. 19) or F_ever (eq. 20)
+        "x_breakaway",  # its thresholds: GROWING above, STUCK below
+        "x_stuck",
+        "switch_scale",  # the switching variable's scale (smoothing widths)
+        "crumple_excess",  # r·θ − payout·L [m] (eq. 18 before the max)
+        "Lc",  # crumple length [m] (eq. 18)
+        "f_source",  # source flow [m³/s] (eqs. 14, 30)
+        "f_T",  # flow compartment 1 → 2 [m³/s] (eq. 31)
+        "N1_dot",  # molar rates [mol/s] (eqs. 15, 26, 27)
+        "N2_dot",
+        "F_brake",  # brake force at the tube [N] (eq. 7)
+        "F_end",  # end-stop force [N] (eq. 17)
+        "F_drag",  # drag force [N] (eq. 16)
+        "c_viscous",  # viscous drag coefficient [N·s/m] (eq. 16)
+        "M_T",  # inner tubing mass [kg]
+        "a_taut",  # L̈ of each mode [m/s²] (eqs. 10, 8, 12)
+        "a_slack",
+        "a_stuck",
+        "theta_ddot_brake",  # reel run-down under its brake [rad/s²] (eqs. 9, 13)
+    ],
+)
+"""Every algebraic quantity of the model at one state (:func:`algebra`)."""
+
+
+def algebra(t, L, L_dot, theta, theta_dot, N1, N2, V_et, p, o, L_tab, R_tab):
+    """The model at one state: volumes → pressures → radius → force → thresholds → flows →
+    drag → mass → the accelerations of every mode (:data:`Algebra`).
+
+    ``t`` model time [s]; states L [m], L̇ [m/s], θ [rad], θ̇ [rad/s], N₁, N₂ [mol] (N₂ unused
+    with one compartment), V_et [m³]; ``p`` the model parameters (``p[PARAM.name]``), ``o`` the
+    encoded options (:meth:`~etid.model.options.ModelOptions.encoded`), (L_tab, R_tab) a radius
+    table. The exact simulator and the smooth model both call this one function; they differ
+    only in the switching primitives and in how they combine the modes.
+    """
+    two = o.compartments == 2
+    supply_line = o.split == CODE_SUPPLY_LINE
+    P_atm, RT = p[PARAM.Patm], p[PARAM.RT]
+    V1, V2 = compartment_volumes(p[PARAM.Vhousing], V_et, p[PARAM.Vsupply_fraction], supply_line)
+    if two:
+        P1 = pressure(N1, RT, V1)
+        P2 = pressure(N2, RT, V2)
+        P_drive = P2
+        P_sensor = P2 if supply_line else P1
+    else:
+        P1 = pressure(N1, RT, V1 + V2)
+        P2 = P1
+        P_drive = P1
+        P_sensor = P1
+    R = radius(L, p[PARAM.ET_radius], p[PARAM.Lmax], o.radius_profile, L_tab, R_tab)
+    A = area(R)
+    F_ever = eversion_force(P_drive, P_atm, A, o.gauge_drive)
+
+    P_ba, P_st = pressure_thresholds(
+        L,
+        o.L0_m,
+        p[PARAM.PBA_static],
+        p[PARAM.PHalt_dyn],
+        p[PARAM.threshold_taper],
+        o.threshold_lock_fraction,
+    )
+    if o.switching == CODE_FORCE_SWITCHING:
+        F_ba, F_st = force_thresholds(L, p[PARAM.F_halt0], p[PARAM.F_break0], p[PARAM.dF1dL])
+        x, x_ba, x_st, x_scale = F_ever, F_ba, F_st, SCALE_FORCE_N
+    else:
+        x, x_ba, x_st, x_scale = P_drive, P_ba, P_st, SCALE_PRESSURE_PA
+
+    r = p[PARAM.rReel]
+    excess = crumple_excess(theta, L, r, o.payout_ratio)
+    Lc = crumple_length(theta, L, r, o.payout_ratio)
+
+    R_c1, R_link = resistances(
+        p[PARAM.Rsource], p[PARAM.ET_Res_ratio], p[PARAM.ET_Res_per_m], L, two, o.resistance_split
+    )
+    P_source = p[PARAM.Psource]
+    f_s = source_flow(P_source, P1, R_c1)
+    n_per_m3 = p[PARAM.moles_per_m3]
+    if two:
+        f_T = link_flow(P1, P2, R_link)
+        N1_dot = molar_rate(f_s - f_T, n_per_m3)
+        N2_dot = molar_rate(f_T, n_per_m3)
+    else:
+        f_T = 0.0 * f_s
+        N1_dot = molar_rate(f_s, n_per_m3)
+        N2_dot = 0.0 * f_s
+
+    tau, J = p[PARAM.Tau_coulomb], p[PARAM.J]
+    K1, K2 = p[PARAM.Kdrag], p[PARAM.K2drag]
+    F_brake = brake_force(tau, r)
+    F_end = end_stop_force(
+        L, p[PARAM.Lmax], o.end_stop_exponent, P_source, P_atm, A, o.end_stop_half_gauge
+    )
+    F_drag = drag_force(L, L_dot, K1, K2, F_end)
+    M_T = inner_mass(L, p[PARAM.et_MPM], o.inner_mass_extra_m, o.inner_mass_min_kg)
+    a_taut = accel_growing_taut(
+        F_ever, F_drag, F_brake, M_T, J, r, o.taut_mass_coeff, o.taut_inertia_coeff
+    )
+    a_slack = accel_growing_slack(
+        F_ever, F_drag, F_brake, M_T, o.slack_mass_coeff, o.brake_when_slack
+    )
+    a_stuck = accel_stuck(p[PARAM.alpha_stop], L_dot)
+    return Algebra(
+        V1,
+        V2,
+        P1,
+        P2,
+        P_drive,
+        P_sensor,
+        A,
+        F_ever,
+        P_ba,
+        P_st,
+        x,
+        x_ba,
+        x_st,
+        x_scale,
+        excess,
+        Lc,
+        f_s,
+        f_T,
+        N1_dot,
+        N2_dot,
+        F_brake,
+        F_end,
+        F_drag,
+        viscous_coefficient(L, K1, K2),
+        M_T,
+        a_taut,
+        a_slack,
+        a_stuck,
+        reel_brake_accel(tau, J, theta_dot),
+    )
+
+
+def initial_state(p, o, L_tab, R_tab):
+    """The seed's initial conditions (section 2.1): (L, L̇, θ, θ̇, N₁, N₂, V_et).
+
+    At rest at atmospheric pressure with the tube at ``o.L0_m``. With one compartment and
+    ``o.initial_moles_exclude_supply_line`` (the reference code's quirk) the initial moles
+    count Vhousing + tube only, while the pressure divides by a volume that also counts the
+    supply line: P(0) ≈ 92 kPa.
+    """
+    P_atm, RT, V_h = p[PARAM.Patm], p[PARAM.RT], p[PARAM.Vhousing]
+    R0 = radius(0.0, p[PARAM.ET_radius], p[PARAM.Lmax], o.radius_profile, L_tab, R_tab)
+    V_et = o.L0_m * area(R0)
+    V1, V2 = compartment_volumes(V_h, V_et, p[PARAM.Vsupply_fraction], o.split == CODE_SUPPLY_LINE)
+    if o.compartments == 2:
+        N1 = moles(P_atm, RT, V1)
+        N2 = moles(P_atm, RT, V2)
+    else:
+        V_n0 = V_h + V_et if o.initial_moles_exclude_supply_line else V1 + V2
+        N1 = moles(P_atm, RT, V_n0)
+        N2 = 0.0 * N1
+    return o.L0_m, 0.0, 0.0, 0.0, N1, N2, V_et

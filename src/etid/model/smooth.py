@@ -26,11 +26,10 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from etid.constants import SPLIT_SUPPLY_LINE, SWITCH_FORCE
 from etid.model import physics
 from etid.model.backend import bind
 from etid.model.options import ModelOptions
-from etid.params import MODEL_NAMES
+from etid.model.registry import MODEL_NAMES
 
 
 def _sigmoid(x):
@@ -97,97 +96,36 @@ class SmoothModel:
         return self.state_names.index(name)
 
     # -- the physics, bound to smooth primitives ----------------------------------------------
-    def _algebra(self, x, p, ph):
+    def _algebra(self, x, p, ph) -> dict:
         o = self.options
-        P = {n: p[i] for i, n in enumerate(MODEL_NAMES)}
-        s = {n: x[i] for i, n in enumerate(self.state_names)}
-        two = o.compartments == 2
-        split_sup = o.split == SPLIT_SUPPLY_LINE
-        profile = physics.PROFILE_CODES[o.radius_profile]
+        enc = o.encoded()
         L_tab, R_tab = o.radius_arrays()
+        s = {n: x[i] for i, n in enumerate(self.state_names)}
         L, L_dot, g = s["L"], s["L_dot"], s["g"]
-
-        V1, V2 = ph.compartment_volumes(P["Vhousing"], s["V_et"], P["Vsupply_fraction"], split_sup)
-        if two:
-            P1 = ph.pressure(s["N1"], P["RT"], V1)
-            P2 = ph.pressure(s["N2"], P["RT"], V2)
-            P_drive, P_sensor = P2, (P2 if split_sup else P1)
+        reel = not o.reel_frozen_when_stuck
+        theta = s["theta"] if reel else 0.0 * L
+        theta_dot = s["theta_dot"] if reel else 0.0 * L
+        N2 = s["N2"] if o.compartments == 2 else 0.0 * L
+        a = ph.algebra(
+            0.0, L, L_dot, theta, theta_dot, s["N1"], N2, s["V_et"], p, enc, L_tab, R_tab
+        )
+        up = ph.step(a.x_switch - a.x_breakaway, a.switch_scale)
+        down = ph.step(a.x_stuck - a.x_switch, a.switch_scale)
+        if reel:
+            slack = ph.step(a.crumple_excess - o.slack_threshold_m, physics.SCALE_LENGTH_M)
+            a_grow = (1.0 - slack) * a.a_taut + slack * a.a_slack
+            Lc = a.Lc
         else:
-            P1 = ph.pressure(s["N1"], P["RT"], V1 + V2)
-            P2 = P1
-            P_drive = P_sensor = P1
-        R_now = ph.radius(L, P["ET_radius"], P["Lmax"], profile, L_tab, R_tab)
-        A = ph.area(R_now)
-        F_ever = ph.eversion_force(P_drive, P["Patm"], A, o.gauge_drive)
-
-        P_ba, P_st = ph.pressure_thresholds(
-            L,
-            o.L0_m,
-            P["PBA_static"],
-            P["PHalt_dyn"],
-            P["threshold_taper"],
-            o.threshold_lock_fraction,
-        )
-        if o.switching == SWITCH_FORCE:
-            F_ba, F_st = ph.force_thresholds(L, P["F_halt0"], P["F_break0"], P["dF1dL"])
-            up = ph.step(F_ever - F_ba, physics.SCALE_FORCE_N)
-            down = ph.step(F_st - F_ever, physics.SCALE_FORCE_N)
-        else:
-            up = ph.step(P_drive - P_ba, physics.SCALE_PRESSURE_PA)
-            down = ph.step(P_st - P_drive, physics.SCALE_PRESSURE_PA)
-
-        R_c1, R_link = ph.resistances(
-            P["Rsource"], P["ET_Res_ratio"], P["ET_Res_per_m"], L, two, o.resistance_split
-        )
-        f_s = ph.source_flow(P["Psource"], P1, R_c1)
-        f_T = ph.link_flow(P1, P2, R_link) if two else 0.0 * f_s
-        F_brake = ph.brake_force(P["Tau_coulomb"], P["rReel"])
-        F_end = ph.end_stop_force(
-            L, P["Lmax"], o.end_stop_exponent, P["Psource"], P["Patm"], A, o.end_stop_half_gauge
-        )
-        F_drag = ph.drag_force(L, L_dot, P["Kdrag"], P["K2drag"], F_end)
-        M_T = ph.inner_mass(L, P["et_MPM"], o.inner_mass_extra_m, o.inner_mass_min_kg)
-        a, b = o.taut_mass_coeffs
-        a_taut = ph.accel_growing_taut(F_ever, F_drag, F_brake, M_T, P["J"], P["rReel"], a, b)
-        a_stuck = ph.accel_stuck(P["alpha_stop"], L_dot)
-        if o.reel_frozen_when_stuck:
             slack = 0.0
-            a_grow = a_taut
+            a_grow = a.a_taut
             Lc = 0.0 * L
-        else:
-            excess = ph.crumple_excess(s["theta"], L, P["rReel"], o.payout_ratio)
-            slack = ph.step(excess - o.slack_threshold_m, physics.SCALE_LENGTH_M)
-            a_slack = ph.accel_growing_slack(
-                F_ever, F_drag, F_brake, M_T, o.slack_mass_coeff, o.brake_when_slack
-            )
-            a_grow = (1.0 - slack) * a_taut + slack * a_slack
-            Lc = ph.crumple_length(s["theta"], L, P["rReel"], o.payout_ratio)
-        L_ddot = g * a_grow + (1.0 - g) * a_stuck
+        L_ddot = g * a_grow + (1.0 - g) * a.a_stuck
         moving = ph.step(L_dot, physics.SCALE_SPEED_M_S)  # the L̇ ≥ 0 clamp
         L_ddot = moving * L_ddot + (1.0 - moving) * ph.ramp(L_ddot, 1.0)
-        return dict(
-            P1=P1,
-            P2=P2,
-            P_sensor=P_sensor,
-            P_drive=P_drive,
-            f_source=f_s,
-            f_T=f_T,
-            A=A,
-            F_ever=F_ever,
-            F_drag=F_drag,
-            F_brake=F_brake,
-            P_breakaway=P_ba,
-            P_stuck=P_st,
-            up=up,
-            down=down,
-            L_ddot=L_ddot,
-            slack=slack,
-            Lc=Lc,
-            V1=V1,
-            V2=V2,
-            M_T=M_T,
-            a_taut=a_taut,
-        )
+        out = a._asdict()
+        out.update(up=up, down=down, L_ddot=L_ddot, slack=slack, Lc=Lc)
+        out["P1"], out["P2"], out["V1"], out["V2"] = a.P_C1, a.P_C2, a.V_C1, a.V_C2
+        return out
 
     def rhs(self, x, p, stage: Smoothing):
         """ẋ for states x and model parameters p (``MODEL_NAMES`` order)."""
@@ -195,7 +133,6 @@ class SmoothModel:
         o = self.options
         alg = self._algebra(x, p, ph)
         s = {n: x[i] for i, n in enumerate(self.state_names)}
-        P = {n: p[i] for i, n in enumerate(MODEL_NAMES)}
         g = s["g"]
         g_dot = (alg["up"] * (1.0 - g) - alg["down"] * g) / stage.mode_time_constant_s
         rates = {
@@ -203,18 +140,14 @@ class SmoothModel:
             "L_dot": alg["L_ddot"],
             "V_et": ph.tube_volume_rate(alg["A"], s["L_dot"]),
             "g": g_dot,
+            "N1": alg["N1_dot"],
+            "N2": alg["N2_dot"],
         }
-        if o.compartments == 2:
-            rates["N1"] = ph.molar_rate(alg["f_source"] - alg["f_T"], P["moles_per_m3"])
-            rates["N2"] = ph.molar_rate(alg["f_T"], P["moles_per_m3"])
-        else:
-            rates["N1"] = ph.molar_rate(alg["f_source"], P["moles_per_m3"])
         if not o.reel_frozen_when_stuck:
             locked = g * (1.0 - alg["slack"])
             rates["theta"] = s["theta_dot"]
-            taut_acc = o.payout_ratio * alg["L_ddot"] / P["rReel"]
-            brake_acc = ph.reel_brake_accel(P["Tau_coulomb"], P["J"], s["theta_dot"])
-            rates["theta_dot"] = locked * taut_acc + (1.0 - locked) * brake_acc
+            taut_acc = o.payout_ratio * alg["L_ddot"] / p[physics.PARAM.rReel]
+            rates["theta_dot"] = locked * taut_acc + (1.0 - locked) * alg["theta_ddot_brake"]
         return ca.vertcat(*[rates[n] for n in self.state_names])
 
     def outputs(self, x, p, stage: Smoothing) -> dict:
@@ -225,29 +158,20 @@ class SmoothModel:
     def initial_state(self, p):
         """The seed's initial conditions (section 2.1) for parameters p (NumPy or CasADi)."""
         o = self.options
-        P = {n: p[i] for i, n in enumerate(MODEL_NAMES)}
-        zero = 0.0 * P["Patm"]
         L_tab, R_tab = o.radius_arrays()
-        profile = physics.PROFILE_CODES[o.radius_profile]
-        R0 = physics.radius(0.0, P["ET_radius"], P["Lmax"], profile, L_tab, R_tab)
-        V_et = o.L0_m * physics.area(R0)
-        V1, V2 = physics.compartment_volumes(
-            P["Vhousing"], V_et, P["Vsupply_fraction"], o.split == SPLIT_SUPPLY_LINE
+        L, L_dot, theta, theta_dot, N1, N2, V_et = physics.initial_state(
+            p, o.encoded(), L_tab, R_tab
         )
         vals = {
-            "L": o.L0_m + zero,
-            "L_dot": zero,
+            "L": L,
+            "L_dot": L_dot,
             "V_et": V_et,
-            "g": zero,
-            "theta": zero,
-            "theta_dot": zero,
+            "g": 0.0,
+            "theta": theta,
+            "theta_dot": theta_dot,
+            "N1": N1,
+            "N2": N2,
         }
-        if o.compartments == 2:
-            vals["N1"] = physics.moles(P["Patm"], P["RT"], V1)
-            vals["N2"] = physics.moles(P["Patm"], P["RT"], V2)
-        else:
-            V0 = P["Vhousing"] + V_et if o.initial_moles_exclude_supply_line else V1 + V2
-            vals["N1"] = physics.moles(P["Patm"], P["RT"], V0)
         return ca.vertcat(*[vals[n] for n in self.state_names])
 
     # -- integrators --------------------------------------------------------------------------

@@ -27,7 +27,7 @@ import tomli_w
 from etid.constants import PRESET_EVTMOD, SPLIT_HOUSING, SPLIT_SUPPLY_LINE
 from etid.errors import EtidError
 from etid.model.options import ModelOptions, preset
-from etid.params import MODEL_NAMES, REGISTRY, check_value
+from etid.model.registry import MODEL_NAMES, REGISTRY, check_value
 
 BUILTIN_DIR = Path(__file__).parent
 BUILTIN = ("baseline", "modified", "demo")
@@ -128,7 +128,7 @@ class ParameterSet:
 
     def write(self, path: str | Path) -> Path:
         """Write as TOML (``.toml``) or JSON (``.json``), atomically."""
-        from etid.results import atomic_write_text
+        from etid._io import atomic_write_text
 
         path = Path(path)
         if path.suffix == ".toml":

@@ -21,14 +21,14 @@ from tqdm.auto import tqdm
 
 from etid.constants import KIND_EVERSION
 from etid.errors import EtidError
+from etid.fitting.problem import FitOptions
+from etid.fitting.result import FitResult
 from etid.paths import fits_dir
-from etid.problem import FitOptions
-from etid.results import FitResult
 
 
 def select_trials(all_trials: bool = False, tube: int | None = None) -> list[str]:
     """Eversion trials of the manifest: all of them, or those of one tube (May and July)."""
-    from etid.trials import load_manifest
+    from etid.data import load_manifest
 
     ids = [
         tid
@@ -59,9 +59,9 @@ def is_current(path: Path, sha256: str, options: FitOptions) -> bool:
 def fit_figure(res: FitResult, trial: Any, stem: Path, data_dir: str | Path | None = None) -> list:
     """``fits/<trial>.png`` (and .svg): data against the exact simulation of the fit, with the
     author's hand-tuned set overlaid (re-expressed in the fit's sensor conventions)."""
+    from etid.model.sensors import author_nuisance, reexpress
     from etid.parameter_sets import parameter_set
-    from etid.plot import save_figure, six_panel
-    from etid.sensors import author_nuisance, reexpress
+    from etid.report.figures.six_panel import save_figure, six_panel
     from etid.simulate import simulate
 
     ps = res.parameter_set()
@@ -112,7 +112,7 @@ def fit_and_save(
     verbose: bool = False,
 ) -> tuple[FitResult, Path, bool]:
     """Fit one trial unless already fitted; write ``<trial>.json`` and ``<trial>.png``."""
-    from etid.fit import fit, make_problem
+    from etid.fitting.fit import fit, make_problem
 
     path = fit_path(trial.id, out_dir)
     if not force and is_current(path, trial.sha256, options):

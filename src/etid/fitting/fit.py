@@ -25,20 +25,22 @@ import numpy as np
 from scipy import optimize
 from scipy.stats import qmc
 
+from etid._io import code_version
 from etid.constants import KIND_EVERSION, KIND_FIXED_VOLUME, PRESET_EVTMOD
+from etid.data import Trial
+from etid.data.bursts import find_bursts, threshold_estimates
 from etid.errors import EtidError
-from etid.initial import find_bursts, threshold_estimates
+from etid.fitting.problem import FitOptions, FitProblem, Scores, base_parameter_set
+from etid.fitting.result import FitResult
+from etid.fitting.shooting import ShootingNLP, initial_states
 from etid.model import exact
 from etid.model.exact import C_PSENS
 from etid.model.options import ModelOptions, preset
+from etid.model.registry import MODEL_INDEX, MODEL_NAMES, NUISANCE_NAMES, REGISTRY
+from etid.model.sensors import author_nuisance, nuisance_values
 from etid.model.smooth import Smoothing
 from etid.parameter_sets import ParameterSet, parameter_set
-from etid.params import MODEL_INDEX, MODEL_NAMES, NUISANCE_NAMES, REGISTRY
-from etid.problem import FitOptions, FitProblem, Scores, base_parameter_set
-from etid.results import FitResult, code_version
-from etid.sensors import author_nuisance, nuisance_values
-from etid.shooting import ShootingNLP, initial_states
-from etid.trials import Trial, load_trial
+from etid.trials import load_trial
 
 Progress = Callable[[str], None]
 code_version()  # the code's version as imported (recorded in every result)
@@ -471,7 +473,7 @@ def fit_trial(
 ) -> FitResult:
     """``etid fit --trial ID`` as a function: load, fit, validate.
 
-    >>> from etid.fit import fit_trial
+    >>> from etid.fitting.fit import fit_trial
     >>> result = fit_trial("demo")            # doctest: +SKIP
     >>> print(result.summary())               # doctest: +SKIP
     """

@@ -5,7 +5,7 @@ bounds (Table 1's ranges for the free ones; ``wide`` bounds motivated by the phy
 description, source and the author's key in his parameter files. The model declares its
 parameters here; a fit configuration decides which are free (like lmfit's ``vary``).
 
->>> from etid.params import REGISTRY
+>>> from etid.model.registry import REGISTRY
 >>> REGISTRY["Psource"].unit
 'Pa'
 >>> REGISTRY["PBA_static"].bounds
@@ -14,6 +14,7 @@ parameters here; a fit configuration decides which are free (like lmfit's ``vary
 
 from __future__ import annotations
 
+from collections import namedtuple
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
@@ -373,6 +374,25 @@ _PARAMETERS: tuple[Parameter, ...] = (
         typical=0.1,
         in_model=False,
     ),
+    *(
+        _p(
+            f"{signal}_{kind}_s",
+            f"{sym}_{signal[0]}",
+            "s",
+            ROLE_NUISANCE,
+            0.0,
+            f"{signal} sensor: {what} (0 = none; etid.model.sensors)",
+            "sensor model; measured in the fixed-volume fills for the flow",
+            bounds=(0.0, 0.3),
+            typical=0.05,
+            in_model=False,
+        )
+        for signal in ("pressure", "flow")
+        for kind, sym, what in (
+            ("delay", "τ_d", "pure delay"),
+            ("lag", "τ", "first-order lag time constant"),
+        )
+    ),
 )
 
 
@@ -445,6 +465,9 @@ REGISTRY = Registry(_PARAMETERS)
 MODEL_NAMES: tuple[str, ...] = tuple(REGISTRY.model_names)
 MODEL_INDEX: dict[str, int] = {n: i for i, n in enumerate(MODEL_NAMES)}
 """Position of each model parameter in the float vector the simulators take."""
+ParameterIndex = namedtuple("ParameterIndex", MODEL_NAMES, module=__name__)
+PARAM = ParameterIndex(*range(len(MODEL_NAMES)))
+"""The same positions by attribute (``p[PARAM.Psource]``), readable by the compiled kernel."""
 NUISANCE_NAMES: tuple[str, ...] = tuple(REGISTRY.names(ROLE_NUISANCE))
 FREE_NAMES: tuple[str, ...] = tuple(REGISTRY.names(ROLE_FREE))
 

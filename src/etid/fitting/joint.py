@@ -23,9 +23,10 @@ from typing import Any
 import numpy as np
 from scipy import optimize
 
-from etid.fit import _gap_ok, make_problem
-from etid.problem import FitOptions, FitProblem
-from etid.results import FitResult, code_version
+from etid._io import code_version
+from etid.fitting.fit import _gap_ok, make_problem
+from etid.fitting.problem import FitOptions, FitProblem
+from etid.fitting.result import FitResult
 
 SHARING = {
     "tube": ("Kdrag", "K2drag", "PBA_static", "PHalt_dyn", "threshold_taper", "Lmax"),

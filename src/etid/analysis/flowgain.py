@@ -48,7 +48,7 @@ the model's flow is *standard* flow at 0 °C and 1 atm. A sensor reporting stand
 flow for the same moles: its true gain in the model's convention is 1.082, not 1.
 ``GainEstimate.g_standard = g·101325/K`` is the gain in that physical convention.
 
->>> from etid.flowgain import K_OVER_STANDARD
+>>> from etid.analysis.flowgain import K_OVER_STANDARD
 >>> round(K_OVER_STANDARD, 3)
 1.082
 """
@@ -65,11 +65,12 @@ import numpy as np
 import pandas as pd
 from scipy.integrate import cumulative_trapezoid
 
+from etid.analysis.fills import FILL_IDS, leak_conductance, source_off_index
 from etid.constants import FLOW, KIND_EVERSION, L_REEL, P_GAUGE, T
+from etid.data import Trial, load_manifest
 from etid.errors import EtidError
-from etid.params import REGISTRY
-from etid.source import FILL_IDS, leak_conductance, source_off_index
-from etid.trials import Trial, load_manifest, load_trial
+from etid.model.registry import REGISTRY
+from etid.trials import load_trial
 
 __all__ = [
     "AUTHOR_PATM",
@@ -490,7 +491,7 @@ def gain_figure(
     """
     from matplotlib.figure import Figure
 
-    from etid.plot import save_figure
+    from etid.report.figures.six_panel import save_figure
 
     fig = Figure(figsize=(14.0, 9.5))
     axes = fig.subplots(2, 2)

@@ -8,8 +8,8 @@ from pathlib import Path
 import pandas as pd
 
 from etid.errors import EtidError
+from etid.fitting.result import FitResult
 from etid.paths import fits_dir
-from etid.results import FitResult
 
 
 def load_fits(directory: Path | None = None) -> list[FitResult]:
@@ -84,7 +84,7 @@ def author_param_stats(data_dir: Path | None = None) -> pd.DataFrame:
     import re
 
     from etid import paths
-    from etid.params import REGISTRY
+    from etid.model.registry import REGISTRY
 
     path = paths.data_dir(data_dir) / "reference-fits" / "finalParamStats.txt"
     rows = []
@@ -109,7 +109,7 @@ def author_param_stats(data_dir: Path | None = None) -> pd.DataFrame:
 
 def parameter_table(fits: list[FitResult], data_dir: Path | None = None) -> pd.DataFrame:
     """Each free parameter across the fitted trials (mean, sd, CV) beside the author's."""
-    from etid.params import REGISTRY
+    from etid.model.registry import REGISTRY
 
     names = sorted({n for f in fits for n in f.free}, key=list(REGISTRY).index)
     rows = []
@@ -184,8 +184,8 @@ def compartment_table(directory: Path | None = None) -> pd.DataFrame:
 
 def _cost_at(fit: FitResult, sigma: dict[str, float]) -> float:
     """A fit's exact weighted cost evaluated with other noise levels."""
-    from etid.fit import make_problem
-    from etid.problem import FitOptions
+    from etid.fitting.fit import make_problem
+    from etid.fitting.problem import FitOptions
     from etid.trials import load_trial
 
     pr = make_problem(load_trial(fit.trial_id), FitOptions.from_dict(fit.fit_options))
@@ -200,7 +200,7 @@ def gain_report(
     fits' estimate with its least-squares standard error."""
     import numpy as np
 
-    from etid import flowgain
+    from etid.analysis import flowgain
 
     table = flowgain.gain_table(data_dir)
     fits = {f.trial_id: f for f in load_fits(directory)}
@@ -239,9 +239,9 @@ def _gain_stderr(fit: FitResult) -> float:
     simulation): σ_flow/√Σf²."""
     import numpy as np
 
-    from etid.fit import make_problem
+    from etid.fitting.fit import make_problem
+    from etid.fitting.problem import FitOptions
     from etid.model import exact
-    from etid.problem import FitOptions
     from etid.trials import load_trial
 
     pr = make_problem(load_trial(fit.trial_id), FitOptions.from_dict(fit.fit_options))
@@ -264,12 +264,6 @@ def gain_summary(df: pd.DataFrame) -> str:
             f"{grp['factor_fit'].mean():.2f} ± {grp['factor_fit'].std(ddof=1):.2f})"
         )
     return "\n".join(lines)
-
-
-def jsonable(x):
-    from etid.results import _jsonable
-
-    return _jsonable(x)
 
 
 def joint_table(res, as_markdown: bool = False) -> str:
@@ -304,7 +298,7 @@ def burst_table(directory: Path | None = None) -> pd.DataFrame:
     in the exact simulation of the saved fit (GROWING episodes of its mode)."""
     import numpy as np
 
-    from etid.initial import find_bursts
+    from etid.data.bursts import find_bursts
     from etid.simulate import simulate
     from etid.trials import load_trial
 

@@ -1,97 +1,23 @@
-"""Results on disk: atomic writes and the fit result (``fits/<trial>.json``).
+"""Fit results on disk (``fits/<trial>.json``).
 
-On-disk format of a fit (JSON, ``schema = "etid.fit"``, ``schema_version = 1``): the
-attributes of :class:`FitResult`, SI units for every parameter (``units`` names them), NaN
-written as null. Files are written atomically (temp file in the same folder, then rename),
-so an interrupted run never leaves a half-written result.
+On-disk format of a fit (JSON, ``schema = "etid.fit"``): the attributes of :class:`FitResult`,
+SI units for every parameter (``units`` names them), NaN written as null, written atomically.
 """
 
 from __future__ import annotations
 
-import functools
 import json
-import os
-import tempfile
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from etid._io import atomic_write_text, jsonable
 from etid.errors import EtidError
 
-
-def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """Write text (UTF-8) atomically."""
-    return atomic_write_bytes(path, text.encode("utf-8"))
-
-
-# ---- fit results ---------------------------------------------------------------------------
 SCHEMA = "etid.fit"
 SCHEMA_VERSION = 1
-
-
-@functools.lru_cache(maxsize=1)
-def _code_version() -> tuple[tuple[str, str | bool | None], ...]:
-    return tuple(_read_code_version().items())
-
-
-def code_version() -> dict[str, str | bool | None]:
-    """etid's version and, from a git checkout, the commit and whether ``src`` was dirty, as
-    they were when etid's fitting code was imported (``etid.fit`` calls it at import), so a
-    long run does not report a commit made while it was running."""
-    return dict(_code_version())
-
-
-def _read_code_version() -> dict[str, str | bool | None]:
-    import subprocess
-
-    from etid import __version__
-    from etid.paths import PROJECT_ROOT
-
-    commit: str | None = None
-    dirty: bool | None = None
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=PROJECT_ROOT,
-            check=True,
-            capture_output=True,
-            text=True,
-            timeout=5,
-        ).stdout.strip()
-        status = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no", "src"],
-            cwd=PROJECT_ROOT,
-            check=True,
-            capture_output=True,
-            text=True,
-            timeout=5,
-        ).stdout
-        dirty = bool(status.strip())
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return {"etid_version": __version__, "git_commit": commit, "git_dirty": dirty}
 
 
 @dataclass
@@ -160,7 +86,7 @@ class FitResult:
 
     def summary(self) -> str:
         """A text report in the spirit of lmfit's fit report."""
-        from etid.params import REGISTRY
+        from etid.model.registry import REGISTRY
 
         lines = [
             f"[[etid fit: {self.trial_id}]]",
@@ -197,7 +123,7 @@ class FitResult:
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["window_s"] = list(self.window_s)
-        return _jsonable(d)
+        return jsonable(d)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> FitResult:
@@ -230,20 +156,3 @@ class FitResult:
             return cls.from_dict(d)
         except (KeyError, TypeError) as exc:
             raise EtidError(f"{path}: incomplete etid fit ({exc})") from None
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, np.floating | float):
-        v = float(x)
-        return v if np.isfinite(v) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x

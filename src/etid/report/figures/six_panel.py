@@ -23,7 +23,7 @@ The module uses matplotlib's object-oriented API only (:class:`matplotlib.figure
 pyplot state), so it works headless and never changes the backend.
 
 >>> from etid.parameter_sets import parameter_set
->>> from etid.plot import six_panel
+>>> from etid.report.figures.six_panel import six_panel
 >>> from etid.simulate import simulate
 >>> params = parameter_set("baseline")
 >>> fig, axes = six_panel(simulate(params, t_end=1.0), params=params)
@@ -44,6 +44,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from etid._io import atomic_write_bytes
 from etid.constants import (
     FLOW,
     L_DOT_REEL,
@@ -56,10 +57,9 @@ from etid.constants import (
     T,
 )
 from etid.errors import EtidError
+from etid.model.registry import REGISTRY
+from etid.model.sensors import author_nuisance, data_in_model_units, nuisance_values
 from etid.parameter_sets import ParameterSet
-from etid.params import REGISTRY
-from etid.results import atomic_write_bytes
-from etid.sensors import author_nuisance, data_in_model_units, nuisance_values
 
 __all__ = ["MODE_LABELS", "save_figure", "six_panel"]
 

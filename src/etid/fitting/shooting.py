@@ -23,11 +23,11 @@ import casadi as ca
 import numpy as np
 
 from etid.constants import L_DOT_REEL
-from etid.initial import growing_fraction
+from etid.data.bursts import growing_fraction
+from etid.fitting.problem import SIGNALS, FitProblem
 from etid.model import exact, physics
+from etid.model.registry import MODEL_INDEX, MODEL_NAMES, REGISTRY
 from etid.model.smooth import Smoothing, SmoothModel
-from etid.params import MODEL_INDEX, MODEL_NAMES, REGISTRY
-from etid.problem import SIGNALS, FitProblem
 
 OUTPUTS = ("P_sensor", "f_source", "L", "L_dot")
 ENV_IPOPT_PRINT = "ETID_IPOPT_PRINT"

@@ -77,13 +77,14 @@ from scipy.optimize import least_squares
 from scipy.signal import lfilter
 
 from etid.constants import FLOW, KIND_FIXED_VOLUME, M3_S_PER_LPM, P_GAUGE, PRESET_EVTMOD, T
+from etid.data import Trial
 from etid.errors import EtidError
 from etid.model import physics
 from etid.model.options import ModelOptions, preset
+from etid.model.registry import REGISTRY
 from etid.parameter_sets import ParameterSet
-from etid.params import REGISTRY
 from etid.simulate import simulate
-from etid.trials import Trial, load_trial
+from etid.trials import load_trial
 
 __all__ = [
     "FILL_IDS",
@@ -883,7 +884,7 @@ def fills_figure(
     """
     from matplotlib.figure import Figure
 
-    from etid.plot import save_figure
+    from etid.report.figures.six_panel import save_figure
 
     if results is None:
         _, results = fit_fills(data_dir, return_fits=True)  # type: ignore[misc]

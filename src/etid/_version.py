@@ -1,0 +1,3 @@
+"""etid's version (the single source: pyproject.toml reads it from here)."""
+
+__version__ = "0.1.0"

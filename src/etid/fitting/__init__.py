@@ -1,0 +1,1 @@
+"""Fitting: problems, starts, multiple shooting, polish, results, batches and joint fits."""

@@ -1,0 +1,141 @@
+"""Options of a fit: model, free and nuisance parameters, bounds, weights, budget and solver.
+
+Saved with every result; their digest decides when a refit is due. :meth:`FitOptions.quick` is
+the one definition of a quick look (``--fast``, ``$ETID_FAST``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from etid.constants import PRESET_EVTMOD
+from etid.errors import EtidError
+from etid.model.registry import BOUNDS_TABLE, BOUNDS_WIDE, NUISANCE_NAMES, REGISTRY
+
+DEFAULT_FREE = (
+    "Psource",
+    "Rsource",
+    "ET_Res_ratio",
+    "Kdrag",
+    "K2drag",
+    "PBA_static",
+    "PHalt_dyn",
+    "threshold_taper",
+    "Tau_coulomb",
+    "Lmax",
+)
+DEFAULT_NUISANCE = ("flow_gain", "P_offset", "L_offset", "t_start")
+DEFAULT_WEIGHTS = {"pressure": 1.8, "flow": 1.0, "length": 2.0, "speed": 0.5}
+"""Relative weights of the signals after their noise levels are re-estimated from the
+residuals (each signal then counts ~1). Pressure ×1.8: plain least squares trades pressure
+for length (the first probe on tube1_t2); length ×2: the flow carries the sensor's lag, which
+the model lacks, and would otherwise pull the growth curve off. A deliberate choice."""
+NOISE_FLOOR_FRACTION = 0.02
+"""Noise level per signal = max(point-to-point noise, 2 % of the signal's range): the lab's
+files are processed (smoothed), so their point-to-point noise is far below what any model
+reaches, and would let one signal dominate."""
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """Options of a fit (saved with every result; their hash decides when a refit is due)."""
+
+    preset: str = PRESET_EVTMOD
+    compartments: int = 2
+    split: str | None = None
+    bounds: str = BOUNDS_TABLE
+    free: tuple[str, ...] = DEFAULT_FREE
+    nuisance: tuple[str, ...] = DEFAULT_NUISANCE
+    fixed: tuple[tuple[str, float], ...] = ()
+    """Model parameters held at given values (over the rig's and the registry's), e.g. a
+    source identified from the fixed-volume fills."""
+    t_end_s: float = 8.0
+    weights: tuple[tuple[str, float], ...] = tuple(DEFAULT_WEIGHTS.items())
+    noise_floor_fraction: float = NOISE_FLOOR_FRACTION
+    reweight: bool = True
+    """After the first stage, set each signal's noise level to its residual RMS (maximum
+    likelihood with unknown per-signal variances), so that no signal is traded away."""
+    dt_exact_s: float = 2.5e-4
+    seed: int = 0
+    n_screen: int = 512
+    n_starts: int = 4
+    n_polish: int = 2
+    """Nelder–Mead polishes from the best distinct candidates."""
+    n_burst_starts: int = 6
+    """Polishes started from the thresholds the data's bursts show (trials with ≥ 2 bursts)."""
+    stages: tuple[tuple[float, float, float, int], ...] = (
+        (3.0, 5e-3, 1e-2, 60),
+        (1.0, 3e-3, 6e-3, 40),
+        (0.3, 1.5e-3, 3.5e-3, 25),
+    )
+    """Continuation: (smoothing, mode time constant [s], max RK4 step [s], IPOPT iterations)
+    per stage; RK4 steps resolve the mode time constant (step ≲ 2.5 τ_g)."""
+    min_threshold_gap_Pa: float = 300.0
+    prior_weight: float = 1e-2
+    polish: bool = True
+    polish_maxfev: int = 1000
+    reference_start: bool = False
+    """Also start from the author's hand-tuned set for the trial (off: fits use no hand tuning)."""
+
+    def __post_init__(self) -> None:
+        if self.compartments == 1 and "ET_Res_ratio" in self.free and self.preset == PRESET_EVTMOD:
+            # one compartment in the reference's split: Rsource alone feeds it, the ratio has
+            # no effect on the model and is not fitted (it would only echo its start value)
+            object.__setattr__(self, "free", tuple(n for n in self.free if n != "ET_Res_ratio"))
+        for n in self.free:
+            if REGISTRY[n].role == "nuisance" or not REGISTRY[n].in_model:
+                raise EtidError(f"free parameter {n!r}: expected a model parameter")
+        for n, _ in self.fixed:
+            if n in self.free or not REGISTRY[n].in_model:
+                raise EtidError(f"fixed parameter {n!r}: expected a model parameter not free")
+        for n in self.nuisance:
+            if n not in NUISANCE_NAMES:
+                raise EtidError(f"nuisance parameter {n!r}: expected one of {NUISANCE_NAMES}")
+        if self.bounds not in (BOUNDS_TABLE, BOUNDS_WIDE):
+            raise EtidError(f"bounds {self.bounds!r}: expected table or wide")
+        if self.compartments not in (1, 2):
+            raise EtidError(f"model {self.compartments!r}: expected one or two compartments")
+
+    @classmethod
+    def quick(cls, **overrides: Any) -> FitOptions:
+        """A quick look (``--fast``, ``$ETID_FAST``): fewer screened points, starts, stages
+        and polish evaluations."""
+        kw: dict[str, Any] = dict(
+            n_screen=128,
+            n_starts=2,
+            n_polish=1,
+            polish_maxfev=300,
+            stages=((3.0, 5e-3, 1e-2, 40), (1.0, 3e-3, 6e-3, 20)),
+        )
+        kw.update(overrides)
+        return cls(**kw)
+
+    @property
+    def weight(self) -> dict[str, float]:
+        return dict(self.weights)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["free"] = list(self.free)
+        d["nuisance"] = list(self.nuisance)
+        d["weights"] = dict(self.weights)
+        d["fixed"] = dict(self.fixed)
+        d["stages"] = [list(s) for s in self.stages]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> FitOptions:
+        d = dict(d)
+        d["free"] = tuple(d.get("free", DEFAULT_FREE))
+        d["nuisance"] = tuple(d.get("nuisance", DEFAULT_NUISANCE))
+        d["weights"] = tuple(dict(d.get("weights", DEFAULT_WEIGHTS)).items())
+        d["fixed"] = tuple((k, float(v)) for k, v in dict(d.get("fixed", {})).items())
+        d["stages"] = tuple(tuple(s) for s in d.get("stages", cls().stages))
+        return cls(**d)
+
+    def digest(self) -> str:
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]

@@ -1,0 +1,1 @@
+"""Reports: tables of saved fits and analyses, and figures (:mod:`etid.report.figures`)."""

@@ -1,0 +1,1 @@
+"""Figures: each takes results and data and returns matplotlib figures or axes."""
