@@ -37,7 +37,7 @@ def main() -> None:
 
     from etid import __version__
     from etid.fitting.batch import fit_and_save, fit_many
-    from etid.fitting.problem import FitOptions
+    from etid.fitting.options import FitOptions
     from etid.parameter_sets import parameter_set
     from etid.simulate import simulate
     from etid.trials import load_trial

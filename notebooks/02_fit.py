@@ -28,8 +28,9 @@ matplotlib.use("Agg")
 
 from etid import paths
 from etid.errors import DataNotFoundError
-from etid.fitting.fit import fit, make_problem
-from etid.fitting.problem import FitOptions
+from etid.fitting.fit import fit
+from etid.fitting.options import FitOptions
+from etid.fitting.problem import make_problem
 from etid.report.figures.six_panel import six_panel
 from etid.simulate import simulate
 from etid.trials import load_trial

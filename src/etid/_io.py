@@ -117,3 +117,18 @@ def read_json(path: str | Path, what: str) -> Any:
         return json.loads(path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise EtidError(f"{path}: not valid JSON ({exc}); expected {what}") from None
+
+
+def check_writable(path: str | Path) -> Path:
+    """Refuse, before any work, an output file whose folder cannot be created or written."""
+    from etid.errors import EtidError
+
+    path = Path(path)
+    folder = path.parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise EtidError(f"{folder}: cannot create the output folder ({exc.strerror})") from None
+    if not os.access(folder, os.W_OK):
+        raise EtidError(f"{folder}: output folder is not writable (expected write permission)")
+    return path

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from etid._io import check_writable
 from etid.constants import (
     DEMO_TRIAL,
     FLOW,
@@ -237,7 +238,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _fit_options(args: argparse.Namespace):
-    from etid.fitting.problem import FitOptions
+    from etid.constants import ENV_FAST
+    from etid.fitting.options import FitOptions
 
     kw = {
         "compartments": 1 if args.model == "one" else 2,
@@ -250,18 +252,14 @@ def _fit_options(args: argparse.Namespace):
         kw["split"] = args.split
     if args.starts is not None:
         kw["n_starts"] = args.starts
-    if args.fast or os.environ.get("ETID_FAST"):
-        kw.update(
-            n_screen=64,
-            n_starts=1,
-            polish_maxfev=150,
-            stages=((3.0, 5e-3, 1e-2, 30), (0.3, 1.5e-3, 3.5e-3, 15)),
-        )
+    if args.fast or os.environ.get(ENV_FAST):
+        return FitOptions.quick(**kw)
     return FitOptions(**kw)
 
 
 def cmd_fit(args: argparse.Namespace) -> int:
     from etid.fitting import batch
+    from etid.report.figures.fit import fit_figure
 
     options = _fit_options(args)
     out_dir = Path(args.out_dir) if args.out_dir else None
@@ -275,6 +273,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
             jobs=args.jobs,
             scheduler=args.scheduler,
             data_dir=args.data_dir,
+            figure=fit_figure,
         )
         print(summary.to_string(index=False))
         return 0 if (summary["status"] != "failed").all() else 1
@@ -282,7 +281,13 @@ def cmd_fit(args: argparse.Namespace) -> int:
     if trial is None:
         raise EtidError("fit needs --trial ID, --data FILE, --tube N or --all")
     res, path, skipped = batch.fit_and_save(
-        trial, options, out_dir=out_dir, force=args.force, data_dir=args.data_dir, verbose=True
+        trial,
+        options,
+        out_dir=out_dir,
+        force=args.force,
+        data_dir=args.data_dir,
+        verbose=True,
+        figure=fit_figure,
     )
     if skipped:
         print(f"{path}: already fitted with the same data and options (use --force to refit)")
@@ -311,6 +316,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         print(report.gain_summary(df))
     elif args.what == "fills":
         from etid.analysis import fills as source
+        from etid.report.figures.fills import fills_figure
 
         table, results = source.fit_fills(args.data_dir, return_fits=True)
         cols = [c for c in FILL_COLUMNS if c in table.columns]
@@ -320,7 +326,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         cls = source.classification_table(table)
         print(report.markdown(cls) if args.markdown else cls.to_string(index=False))
         if args.out:
-            for p in source.fills_figure(results, args.out, data_dir=args.data_dir):
+            for p in fills_figure(results, args.out, data_dir=args.data_dir):
                 print(f"wrote {p}")
     return 0
 
@@ -345,22 +351,18 @@ FILL_COLUMNS = (
 
 
 def cmd_joint(args: argparse.Namespace) -> int:
-    from etid._io import atomic_write_text, jsonable
     from etid.fitting.joint import joint_fit
+    from etid.paths import fits_dir
     from etid.report import tables as report
     from etid.trials import load_trial
 
-    fits = report.may_fits(Path(args.dir) if args.dir else None)
+    fits_folder = Path(args.dir) if args.dir else fits_dir()
+    out = Path(args.out) if args.out else fits_folder / "analysis" / "joint.json"
+    check_writable(out)
+    fits = report.may_fits(fits_folder)
     trials = [load_trial(f.trial_id, args.data_dir) for f in fits]
     res = joint_fit(fits, trials, cycles=args.cycles, progress=lambda m: print(m, flush=True))
-    out = Path(args.out) if args.out else (Path(args.dir) if args.dir else None)
-    if out is None:
-        from etid.paths import fits_dir
-
-        out = fits_dir() / "joint.json"
-    import json
-
-    atomic_write_text(out, json.dumps(jsonable(res.to_dict()), indent=1) + "\n")
+    res.save(out)
     print(f"wrote {out}")
     print(report.joint_table(res, as_markdown=args.markdown))
     return 0
@@ -371,7 +373,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="etid", description="Identify everting-tube eversion models from lab trials."
     )
-    from etid import __version__
+    from etid._version import __version__
 
     p.add_argument("--version", action="version", version=f"etid {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
@@ -445,7 +447,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="joint fit of the May trials, parameters shared by tube, rig and brake setting",
     )
     s.add_argument("--dir", help="folder of the separate fits (default: fits/)")
-    s.add_argument("--out", help="result file (default: fits/joint.json)")
+    s.add_argument("--out", help="result file (default: <--dir>/analysis/joint.json)")
     s.add_argument("--cycles", type=int, default=4)
     s.add_argument("--markdown", action="store_true")
     _common(s)

@@ -11,10 +11,12 @@ import pytest
 
 from etid.cli import main
 from etid.fitting.batch import fit_and_save, fit_many, is_current
-from etid.fitting.fit import fit, make_problem
-from etid.fitting.problem import FitOptions
+from etid.fitting.fit import fit
+from etid.fitting.options import FitOptions
+from etid.fitting.problem import make_problem, problem_from_result
 from etid.fitting.result import FitResult
 from etid.parameter_sets import parameter_set
+from etid.report.figures.fit import fit_figure
 from etid.trials import load_trial
 
 TRUTH = parameter_set("demo")
@@ -29,7 +31,7 @@ def demo_fit(tmp_path_factory: pytest.TempPathFactory) -> tuple[FitResult, Path]
     trial = load_trial("demo")
     others = {n: TRUTH[n] for n in TRUTH.values if n not in RECOVER and n in FREE_OTHERS}
     opts = FitOptions.quick(free=RECOVER, fixed=tuple(others.items()), t_end_s=3.5, seed=1)
-    res, path, skipped = fit_and_save(trial, opts, out_dir=out)
+    res, path, skipped = fit_and_save(trial, opts, out_dir=out, figure=fit_figure)
     assert not skipped
     return res, path
 
@@ -45,9 +47,9 @@ def test_synthetic_recovery(demo_fit: tuple[FitResult, Path]) -> None:
     assert res.nuisance["flow_gain"] == pytest.approx(TRUTH["flow_gain"], rel=0.02)
     assert res.nuisance["L_offset"] == pytest.approx(TRUTH["L_offset"], abs=2e-3)
     # errors at the noise level of the demo's sensors (60 Pa, 0.1 L/min, 0.5 mm)
-    assert res.rmse["exact"]["pressure_kPa"] < 0.1
-    assert res.rmse["exact"]["flow_Lmin"] < 0.15
-    assert res.rmse["exact"]["length_mm"] < 1.5
+    assert res.rmse["exact"].pressure_kPa < 0.1
+    assert res.rmse["exact"].flow_Lmin < 0.15
+    assert res.rmse["exact"].length_mm < 1.5
 
 
 def test_saved_fit_reproduces_its_errors(demo_fit: tuple[FitResult, Path]) -> None:
@@ -58,11 +60,42 @@ def test_saved_fit_reproduces_its_errors(demo_fit: tuple[FitResult, Path]) -> No
     problem = make_problem(load_trial("demo"), FitOptions.from_dict(again.fit_options))
     scores = problem.exact_scores({**again.parameters, **again.nuisance})
     for key, value in scores.as_dict().items():
-        assert value == pytest.approx(again.rmse["exact"][key], rel=1e-9)
+        assert value == pytest.approx(getattr(again.rmse["exact"], key), rel=1e-9, nan_ok=True)
     assert again.data_sha256 == load_trial("demo").sha256
     assert again.version["etid_version"]
-    assert again.solver["status"]
+    assert again.solver.status and again.solver.stages
     assert path.with_suffix(".png").stat().st_size > 10_000
+
+
+def test_residual_vector_is_the_cost(demo_fit: tuple[FitResult, Path]) -> None:
+    """The weighted residual vector's sum of squares is the fit's cost; the problem rebuilt
+    from the saved fit (noise levels frozen) gives the saved cost and statistics."""
+    res, _ = demo_fit
+    problem = problem_from_result(res, load_trial("demo"))
+    r = problem.residuals(res.values)
+    assert r.shape == (len(problem.t) * len(problem.fitted_signals()),)
+    assert float(r @ r) == pytest.approx(res.cost.exact, rel=1e-12)
+    assert float(r @ r) == pytest.approx(problem.evaluate(res.values, profile=False)[0])
+    stats = problem.statistics(res.values)
+    assert stats["n_data"] == res.n_data == r.size
+    assert stats["chi2"] == pytest.approx(res.chi2)
+    # σ are at least the residual RMS of an earlier iterate (or a floor), and the fit went on
+    # improving: χ² stays below the number of samples
+    assert 0 < res.chi2 < res.n_data
+    assert res.bic > res.aic  # ln n > 2 for any trial longer than 7 samples
+
+
+def test_fit_has_a_covariance(demo_fit: tuple[FitResult, Path]) -> None:
+    """The covariance of the decision values is symmetric positive definite, and the truth
+    of the well-identified source pressure lies within a few standard errors."""
+    res, _ = demo_fit
+    cov = np.array(res.covariance)
+    names = res.covariance_names
+    assert names == [*res.free, "flow_gain", "P_offset", "L_offset", "t_start"]
+    assert np.allclose(cov, cov.T)
+    assert np.all(np.linalg.eigvalsh(cov) > 0)
+    i = names.index("Psource")
+    assert abs(res.parameters["Psource"] - TRUTH["Psource"]) < 5 * np.sqrt(cov[i, i])
 
 
 def test_fit_is_skipped_when_current(demo_fit: tuple[FitResult, Path]) -> None:
@@ -88,7 +121,7 @@ def test_simulate_from_saved_fit(demo_fit: tuple[FitResult, Path], tmp_path: Pat
     # scored against the raw data, the sensor predictions give the saved RMSE
     res = FitResult.load(path)
     rms_L = np.sqrt(np.mean((df["L_meas_mm"][:n] - 1e3 * data["L_reel_m"]) ** 2))
-    assert rms_L == pytest.approx(res.rmse["exact"]["length_mm"], rel=0.02)
+    assert rms_L == pytest.approx(res.rmse["exact"].length_mm, rel=0.02)
 
 
 def test_bad_fit_file_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -148,7 +181,7 @@ def test_one_compartment_fit_runs() -> None:
     )
     res = fit(make_problem(trial, opts))
     assert res.model_options["compartments"] == 1
-    assert np.isfinite(res.rmse["exact"]["pressure_kPa"])
+    assert np.isfinite(res.rmse["exact"].pressure_kPa)
 
 
 def test_reports_read_saved_fits(demo_fit: tuple[FitResult, Path]) -> None:
@@ -158,7 +191,7 @@ def test_reports_read_saved_fits(demo_fit: tuple[FitResult, Path]) -> None:
     res, path = demo_fit
     table = report.fits_frame(path.parent)
     assert list(table["trial"]) == ["demo"]
-    assert table["P_kPa"].iloc[0] == pytest.approx(res.rmse["exact"]["pressure_kPa"])
+    assert table["P_kPa"].iloc[0] == pytest.approx(res.rmse["exact"].pressure_kPa)
     assert "hand_P_kPa" not in table  # no hand-tuned set for the synthetic trial
     bursts = report.burst_table(path.parent)
     # the demo's 3.5 s window holds two growth bursts; the fit reproduces both

@@ -132,5 +132,7 @@ def test_july_control(table: pd.DataFrame) -> None:
 
 
 def test_gain_figure(table: pd.DataFrame, tmp_path: Path, data_dir: Path) -> None:
-    (png,) = flowgain.gain_figure(table, tmp_path / "gain", data_dir=data_dir)
+    from etid.report.figures.gain import gain_figure
+
+    (png,) = gain_figure(table, tmp_path / "gain", data_dir=data_dir)
     assert png.suffix == ".png" and png.stat().st_size > 50_000

@@ -173,5 +173,7 @@ def test_model_free_views(fills: tuple[pd.DataFrame, list[source.FillFit]]) -> N
 
 def test_fills_figure(fills: tuple[pd.DataFrame, list[source.FillFit]], tmp_path: Path) -> None:
     _, fits = fills
-    (png,) = source.fills_figure(fits, tmp_path / "fills")
+    from etid.report.figures.fills import fills_figure
+
+    (png,) = fills_figure(fits, tmp_path / "fills")
     assert png.suffix == ".png" and png.stat().st_size > 50_000

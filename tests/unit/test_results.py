@@ -13,7 +13,15 @@ import pytest
 
 from etid._io import atomic_write_bytes, atomic_write_text, code_version
 from etid.errors import EtidError
-from etid.fitting.result import SCHEMA, SCHEMA_VERSION, FitResult
+from etid.fitting.result import (
+    SCHEMA,
+    SCHEMA_VERSION,
+    Costs,
+    FitResult,
+    Scores,
+    ScreenRecord,
+    SolverRecord,
+)
 from etid.model.options import preset
 from etid.parameter_sets import parameter_set
 
@@ -35,12 +43,12 @@ def make_result(**over) -> FitResult:
         bounds={"Psource": [118_000.0, 145_000.0], "Kdrag": [0.15, 6.0]},
         at_bounds={"Kdrag": "upper"},
         rmse={
-            "smooth": {"pressure_kPa": 0.41, "flow_Lmin": 0.08, "length_mm": 6.2},
-            "exact": {"pressure_kPa": 0.44, "flow_Lmin": 0.09, "length_mm": 7.0},
+            "smooth": Scores(0.41, 0.08, 6.2),
+            "exact": Scores(0.44, 0.09, 7.0),
         },
-        cost={"smooth": 123.4, "exact": 130.2},
+        cost=Costs(smooth=123.4, exact=130.2),
         sigma={"pressure_Pa": 60.0, "flow_m3_s": 1.7e-6, "length_m": 5e-4},
-        solver={"status": "Solve_Succeeded", "iterations": 57, "summary": "ipopt ok"},
+        solver=SolverRecord("ipopt ok", "Solve_Succeeded", 57, ScreenRecord(512, 3.2, 0.9)),
         wall_time_s=42.5,
         version={"etid_version": "0.1.0", "git_commit": "0" * 40, "git_dirty": False},
         created="2024-08-27T12:00:00+00:00",
@@ -57,7 +65,8 @@ def test_round_trip(tmp_path: Path) -> None:
     path = res.save(tmp_path / "fits" / "tube1_t2.json")  # parent created
     assert path.is_file()
     back = FitResult.load(path)
-    assert back == res
+    assert back.to_dict() == res.to_dict()  # NaN (an unrecorded speed RMSE) is not == itself
+    assert back.rmse["exact"] == res.rmse["exact"] or math.isnan(back.rmse["exact"].speed_mm_s)
     assert isinstance(back.window_s, tuple)
     assert sorted(p.name for p in path.parent.iterdir()) == ["tube1_t2.json"]
     d = json.loads(path.read_text())
@@ -66,11 +75,11 @@ def test_round_trip(tmp_path: Path) -> None:
 
 def test_round_trip_without_covariance(tmp_path: Path) -> None:
     res = make_result(covariance=None, at_bounds={})
-    assert FitResult.load(res.save(tmp_path / "r.json")) == res
+    assert FitResult.load(res.save(tmp_path / "r.json")).to_dict() == res.to_dict()
 
 
 def test_nan_is_written_as_null(tmp_path: Path) -> None:
-    res = make_result(cost={"smooth": math.nan, "exact": 1.0})
+    res = make_result(cost=Costs(smooth=math.nan, exact=1.0))
     path = res.save(tmp_path / "r.json")
 
     def no_constants(name: str) -> None:
@@ -78,7 +87,8 @@ def test_nan_is_written_as_null(tmp_path: Path) -> None:
 
     d = json.loads(path.read_text(), parse_constant=no_constants)  # strict JSON
     assert d["cost"]["smooth"] is None
-    assert FitResult.load(path).cost == {"smooth": None, "exact": 1.0}
+    cost = FitResult.load(path).cost
+    assert math.isnan(cost.smooth) and cost.exact == 1.0
 
 
 def test_the_result_rebuilds_its_model(tmp_path: Path) -> None:
@@ -118,21 +128,40 @@ def test_newer_schema_version(tmp_path: Path) -> None:
     d["schema_version"] = SCHEMA_VERSION + 1
     f = tmp_path / "newer.json"
     f.write_text(json.dumps(d))
-    with pytest.raises(EtidError, match="newer than this etid understands"):
+    with pytest.raises(EtidError, match="expected at most"):
         FitResult.load(f)
 
 
 def test_older_schema_version_and_unknown_keys_load(tmp_path: Path) -> None:
     d = _saved_dict(tmp_path)
-    d["schema_version"] = 0
+    del d["content_sha256"]  # as written before the checksum existed
+    d["schema_version"] = 1
     d["added_by_a_later_tool"] = {"x": 1}
     assert FitResult.from_dict(d).trial_id == "tube1_t2"
+
+
+def test_a_hand_edited_fit_is_refused(tmp_path: Path) -> None:
+    d = _saved_dict(tmp_path)
+    d["rmse"]["exact"]["pressure_kPa"] = 0.01  # better than it was
+    f = tmp_path / "edited.json"
+    f.write_text(json.dumps(d))
+    with pytest.raises(EtidError, match="does not match its checksum") as exc:
+        FitResult.load(f)
+    assert "\n" not in str(exc.value)
+
+
+def test_a_string_where_a_number_belongs_is_named(tmp_path: Path) -> None:
+    d = _saved_dict(tmp_path)
+    del d["content_sha256"]
+    d["parameters"]["Kdrag"] = "fast"
+    with pytest.raises(EtidError, match=r"parameters\.Kdrag: 'fast' \(expected a number\)"):
+        FitResult.from_dict(d)
 
 
 @pytest.mark.parametrize(
     ("content", "match"),
     [
-        (None, "fit file not found"),
+        (None, "etid fit not found"),
         ("{truncated", "not valid JSON"),
         (json.dumps({"schema": SCHEMA, "schema_version": 1, "trial_id": "x"}), "incomplete"),
     ],

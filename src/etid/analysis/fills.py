@@ -24,34 +24,11 @@ Model (all physics from :mod:`etid.model.physics`, run by etid's exact simulator
     **Sensors.** Pressure as logged (``P_offset`` optional, see below). The logged flow is the
     source flow through a pure delay ``flow_delay_s`` and a first-order lag ``flow_lag_s``
     (flow gain fixed at 1: the July logging is taken as corrected). Both are sensor nuisance
-    parameters, applied to the simulated flow in this module (no plant physics).
+    parameters of the one measurement model, :mod:`etid.model.sensors`.
 
-Evidence from the data (numbers of the July 2024 files)
-    * *Saturation.* The 0–20 L/min sensor clips at 19.98 L/min = 1023/1024 × 20 (10-bit full
-      scale). Logged values are multiples of 20/1024/7 L/min, i.e. 7-sample means of the ADC
-      counts, so samples next to a clipped one (19.88, 19.90, 19.91 L/min) are partly clipped:
-      samples ≥ 19.9 L/min and their ±3 neighbours are masked.
-    * *Zeros.* Exactly-zero flow occurs (i) at the troughs of the plateau oscillation of the
-      low fill (45 samples in runs of 1–8): each run is entered and left smoothly (0.03–0.08
-      L/min next to it), the logged derivative ``flow_lpm_2`` passes smoothly through zero
-      there and the pressure shows no step — the sensor output clipped at its zero, not
-      dropouts: they are kept (a censored reading whose model value lies above the floor
-      contributes exactly the residual of a zero reading); (ii) for good after the source is
-      shut (md from 10.05 s, hi from 8.12 s: flow 0 while the pressure decays by 20 %): these
-      end the fit window. An isolated zero between readings > 0.1 L/min would be a dropout;
-      the files contain none.
-    * *Leak.* On the plateau the flow stays at 0.42 / 1.4–1.5 / 2.4–2.6 L/min at 5.6 / 20.3 /
-      38.0 kPa gauge (∝ pressure, G ≈ 1.2e-9 m³/(s·Pa)), and with the source shut the
-      pressure decays with a time constant of 8.3–9 s.
-    * *Flow-sensor dynamics.* The logged flow lags the flow implied by the pressure (its peak
-      is 0.1 s late in the low fill); on the plateau the flow oscillation (2–3 Hz) lags
-      ``dP/dt`` by 47–70°, a delay of 0.063–0.075 s at every setting.
-    * *The source is not one linear Thevenin source.* A linear source and vessel give the
-      same normalised pressure rise at every setting; the 30–90 % rise times are 0.18 / 0.37
-      / 0.50 s (lo / md / hi), and the fitted ``Rsource`` grows with the setting (see
-      :func:`fit_fills`). After the fast low fill the flow stays above the leak level for
-      ~1.5 s (≈ 13 % more gas), the signature of the compression heat leaving the gas — the
-      isothermal model (eqs. 5, 15) ignores it.
+The evidence for the masks, the leak and the flow sensor's delay and lag (saturation at
+19.98 L/min, zero-floor readings kept, the plateau leak, the 0.06–0.075 s delay, the source's
+non-linearity) is in ``docs/notes/fills.md``.
 
 ``P_offset`` and ``Psource`` enter a closed-vessel fill only as their sum (the plateau level),
 so the offset is fixed at 0 by default (``fit_offset=True`` frees it and shows the
@@ -69,17 +46,18 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
-from scipy.signal import lfilter
 
 from etid.constants import FLOW, KIND_FIXED_VOLUME, M3_S_PER_LPM, P_GAUGE, PRESET_EVTMOD, T
 from etid.data import Trial
 from etid.errors import EtidError
-from etid.model import physics
+from etid.fitting.covariance import covariance
+from etid.fitting.result import SavedResult
+from etid.model import physics, sensors
 from etid.model.options import ModelOptions, preset
 from etid.model.registry import REGISTRY
 from etid.parameter_sets import ParameterSet
@@ -93,7 +71,6 @@ __all__ = [
     "classification_table",
     "consistency",
     "fill_masks",
-    "fills_figure",
     "fit_fill",
     "fit_fills",
     "leak_conductance",
@@ -403,23 +380,26 @@ def _sensed(
     structure: str,
     t: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Predicted logged gauge pressure (Pa) and logged flow (m³/s) at data times ``t``."""
+    """Predicted logged gauge pressure (Pa) and logged flow (m³/s) at data times ``t``
+    (the measurement model of :mod:`etid.model.sensors`, flow gain 1)."""
     t0 = v["t_start"]
     tm, P_sensor, f = _simulate_fill(v, known, structure, float(t[-1]) - t0 + 0.01)
-    tau = v["flow_lag_s"]
-    if tau > 1e-5:
-        a = math.exp(-(tm[1] - tm[0]) / tau)
-        f = lfilter([1.0 - a], [1.0, -a], f)  # first-order sensor lag, at rest before t0
-    P_atm = known["Patm"]
-    P_pred = np.interp(t - t0, tm, P_sensor, left=P_atm) - P_atm + v["P_offset"]
-    f_pred = np.interp(t - t0 - v["flow_delay_s"], tm, f, left=0.0)
-    return P_pred, f_pred
+    nu = {
+        "t_start": t0,
+        "P_offset": v["P_offset"],
+        "flow_gain": 1.0,
+        "flow_delay_s": v["flow_delay_s"],
+        "flow_lag_s": v["flow_lag_s"] if v["flow_lag_s"] > 1e-5 else 0.0,
+    }
+    outputs = {"P_sensor": P_sensor, "f_source": f, "L": np.zeros_like(tm), "L_dot": 0.0 * tm}
+    read = sensors.sensed_at(t, tm, outputs, nu, known["Patm"])
+    return read["pressure"], read["flow"]
 
 
 # ---- the fit ---------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class FillFit:
-    """Least-squares identification of one fill.
+class FillFit(SavedResult):
+    """Least-squares identification of one fill (saved as ``schema = "etid.fill"``).
 
     Attributes:
         trial_id: the fill.
@@ -442,6 +422,10 @@ class FillFit:
         t, P_model, flow_model: data times and the fitted model's logged pressure (Pa
             gauge) and flow (m³/s), for figures.
     """
+
+    SCHEMA: ClassVar[str] = "etid.fill"
+    SCHEMA_VERSION: ClassVar[int] = 1
+    WHAT: ClassVar[str] = "etid fixed-volume fill fit"
 
     trial_id: str
     structure: str
@@ -478,12 +462,6 @@ class FillFit:
         out["shutoff_time_s"] = self.masks.shutoff_time_s
         out["success"] = self.success
         return out
-
-
-def _lag1(r: np.ndarray) -> float:
-    r = r - r.mean()
-    den = float(np.dot(r, r))
-    return float(np.dot(r[1:], r[:-1]) / den) if den > 0 else 0.0
 
 
 def fit_fill(
@@ -612,22 +590,13 @@ def fit_fill(
     v = unpack(x)
     Pp, fp = _sensed(v, known, structure, t)
 
-    # standard errors from the Jacobian at the optimum, cov = s²(JᵀJ)⁻¹
-    J = best.jac
-    m, k = J.shape
-    s2 = 2.0 * best.cost / max(m - k, 1)
-    JTJ = J.T @ J
-    try:
-        cov_z = np.linalg.inv(JTJ) * s2
-    except np.linalg.LinAlgError:
-        cov_z = np.linalg.pinv(JTJ) * s2
-    cov = cov_z * np.outer(scale, scale)
-    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(se, se)
+    # standard errors from the Jacobian at the optimum, with the residual-correlation correction
     nP = int(mP.sum())
-    rho = max(_lag1(best.fun[:nP]), _lag1(best.fun[nP:]), 0.0)
-    infl = math.sqrt((1.0 + rho) / (1.0 - rho)) if rho < 1 else math.inf
+    cov = covariance(best.jac, best.fun, free, blocks=[nP, len(best.fun) - nP], scale=scale)
+    se = cov.stderr
+    corr = cov.correlation
+    infl = math.sqrt(cov.inflation)
+    se = np.sqrt(np.clip(np.diag(cov.uncorrected), 0.0, None))
 
     values = dict(v)
     values["Psource"] = known["Patm"] + v["Psource_gauge"]
@@ -864,121 +833,3 @@ def classification_table(table: pd.DataFrame | None = None) -> pd.DataFrame:
         ),
     ]
     return pd.DataFrame(rows)
-
-
-# ---- figure ----------------------------------------------------------------------------------
-def fills_figure(
-    results: Sequence[FillFit] | None,
-    path_stem: str | Path,
-    *,
-    data_dir: str | Path | None = None,
-    t_max_s: float = 2.5,
-) -> list[Path]:
-    """PNG of the fills: data and fitted model, one column per fill.
-
-    Rows: gauge pressure vs time, logged flow vs time (masked samples marked), and the
-    pressure–flow plane with the data's load line (:func:`load_line`) and the fitted
-    Thevenin line P = Psource − Rsource·f. Time axes end at ``t_max_s`` (the fill; the
-    plateau continues). ``results``: :class:`FillFit` objects (fitted when None).
-    Returns the written path(s).
-    """
-    from matplotlib.figure import Figure
-
-    from etid.report.figures.six_panel import save_figure
-
-    if results is None:
-        _, results = fit_fills(data_dir, return_fits=True)  # type: ignore[misc]
-    assert results is not None
-    n = len(results)
-    fig = Figure(figsize=(5.2 * n, 11.5))
-    axes = fig.subplots(3, n, squeeze=False)
-    kpa, lpm = 1e-3, 1.0 / M3_S_PER_LPM
-    for j, ff in enumerate(results):
-        trial = load_trial(ff.trial_id, data_dir)
-        d = trial.data
-        t, P, f = d[T].to_numpy(), d[P_GAUGE].to_numpy(), d[FLOW].to_numpy()
-        m = ff.masks
-        v = ff.values
-        show = t <= t_max_s
-        ax = axes[0, j]
-        ax.plot(t[show], P[show] * kpa, ".", ms=3, color="0.15", label="data")
-        ax.plot(t[show], ff.P_model[show] * kpa, "-", color="tab:red", label="model")
-        ax.set_title(
-            f"{ff.trial_id}  (supply_psi {trial.info.supply_psi:.3g})\n"
-            f"Ps {v['Psource_gauge'] / 1e3:.2f} kPa g, Rs {v['Rsource']:.3g}, "
-            f"V {v['V_total'] * 1e3:.3g} L, rmse {ff.rmse[P_GAUGE]:.0f} Pa",
-            fontsize=9,
-        )
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("pressure [kPa gauge]")
-        ax.legend(fontsize=7, loc="lower right")
-        ax = axes[1, j]
-        used = m.flow & show
-        ax.plot(t[used], f[used] * lpm, ".", ms=3, color="0.15", label="data (used)")
-        sat = m.saturated & m.window & show
-        ax.plot(t[sat], f[sat] * lpm, "x", ms=4, color="tab:blue", label="masked: clipped")
-        flo = m.floor & m.window & show
-        if flo.any():
-            ax.plot(
-                t[flo],
-                f[flo] * lpm,
-                "o",
-                ms=4,
-                mfc="none",
-                color="tab:green",
-                label="at zero (kept)",
-            )
-        ax.plot(
-            t[show],
-            ff.flow_model[show] * lpm,
-            "-",
-            color="tab:red",
-            label=f"model (delay {v['flow_delay_s']:.3f} s, lag {v['flow_lag_s']:.3f} s)",
-        )
-        ax.axhline(20.0, color="0.6", lw=0.8, ls=":")
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("logged flow [L/min]")
-        ax.set_title(
-            f"leak G {v['G_leak']:.3g} m³/(s·Pa), rmse {ff.rmse[FLOW] * lpm:.2f} L/min",
-            fontsize=9,
-        )
-        ax.legend(fontsize=7, loc="upper right")
-        ax = axes[2, j]
-        w = m.window
-        ax.plot(f[w & m.flow] * lpm, P[w & m.flow] * kpa, ".", ms=3, color="0.15", label="data")
-        ax.plot(
-            ff.flow_model[w] * lpm,
-            ff.P_model[w] * kpa,
-            "-",
-            color="tab:red",
-            lw=1,
-            label="model (logged)",
-        )
-        fl = np.linspace(0.0, 20.0, 50)
-        a, b, r2 = load_line(trial)
-        ax.plot(
-            fl,
-            (a + b * fl * M3_S_PER_LPM) * kpa,
-            "--",
-            color="tab:purple",
-            label=f"data load line: {a / 1e3:.2f} kPa, {b:.3g} Pa·s/m³ (r² {r2:.2f})",
-        )
-        ax.plot(
-            fl,
-            (v["Psource_gauge"] - v["Rsource"] * fl * M3_S_PER_LPM) * kpa,
-            "-.",
-            color="tab:orange",
-            label="fitted Thevenin line",
-        )
-        ax.set_ylim(0.0, max(P[w].max(), v["Psource_gauge"]) * kpa * 1.08)
-        ax.set_xlim(0.0, 21.0)
-        ax.set_xlabel("logged flow [L/min]")
-        ax.set_ylabel("pressure [kPa gauge]")
-        ax.legend(fontsize=7, loc="lower left")
-    fig.suptitle(
-        "Fixed-volume fills (July 2024): closed vessel + leak, exact simulator; "
-        "flow sensor = delay + first-order lag",
-        fontsize=11,
-    )
-    fig.tight_layout()
-    return save_figure(fig, path_stem, formats=("png",), close=True)

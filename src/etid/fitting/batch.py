@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
@@ -21,9 +21,13 @@ from tqdm.auto import tqdm
 
 from etid.constants import KIND_EVERSION
 from etid.errors import EtidError
-from etid.fitting.problem import FitOptions
+from etid.fitting.options import FitOptions
 from etid.fitting.result import FitResult
 from etid.paths import fits_dir
+
+FigureWriter = Callable[[FitResult, Any, Path, "str | Path | None"], list]
+"""Writes the figure of a fit: (result, trial, file stem, data folder) → paths written
+(:func:`etid.report.figures.fit.fit_figure`)."""
 
 
 def select_trials(all_trials: bool = False, tube: int | None = None) -> list[str]:
@@ -56,52 +60,6 @@ def is_current(path: Path, sha256: str, options: FitOptions) -> bool:
     return d.get("data_sha256") == sha256 and saved.digest() == options.digest()
 
 
-def fit_figure(res: FitResult, trial: Any, stem: Path, data_dir: str | Path | None = None) -> list:
-    """``fits/<trial>.png`` (and .svg): data against the exact simulation of the fit, with the
-    author's hand-tuned set overlaid (re-expressed in the fit's sensor conventions)."""
-    from etid.model.sensors import author_nuisance, reexpress
-    from etid.parameter_sets import parameter_set
-    from etid.report.figures.six_panel import save_figure, six_panel
-    from etid.simulate import simulate
-
-    ps = res.parameter_set()
-    nu = res.nuisance
-    t_end = res.window_s[1] + 0.01
-    sim = simulate(ps, t_end=t_end - nu["t_start"], options=res.options())
-    extra = []
-    ref = trial.info.reference_set
-    if ref is not None and trial.info.kind == KIND_EVERSION:
-        group = "2comp" if res.options().compartments == 2 else "1comp"
-        try:
-            hand = parameter_set(f"{group}/set{ref}", data_dir)
-            hsim = simulate(hand, t_end=t_end)
-            hnu = author_nuisance(trial.info.campaign, hand["Patm"])
-            extra.append((f"hand-tuned {group}/set{ref}", reexpress(hsim, hnu, nu, hand["Patm"])))
-        except EtidError:
-            pass
-    r = res.rmse["exact"]
-    title = (
-        f"etid fit, exact simulator: RMSE P {r['pressure_kPa']:.2f} kPa, flow "
-        f"{r['flow_Lmin']:.2f} L/min, L {r['length_mm']:.1f} mm"
-    )
-    if "hand_tuned" in res.rmse:
-        h = res.rmse["hand_tuned"]
-        title += (
-            f"  (hand-tuned {h['pressure_kPa']:.2f}, {h['flow_Lmin']:.2f}, {h['length_mm']:.1f})"
-        )
-    fig, _ = six_panel(
-        sim,
-        trial,
-        ps,
-        nu,
-        title=title,
-        t_max=res.window_s[1],
-        sim_label="etid fit (exact)",
-        extra_sims=extra,
-    )
-    return save_figure(fig, stem, formats=("png",), close=True)
-
-
 def fit_and_save(
     trial: Any,
     options: FitOptions,
@@ -110,9 +68,12 @@ def fit_and_save(
     force: bool = False,
     data_dir: str | Path | None = None,
     verbose: bool = False,
+    figure: FigureWriter | None = None,
 ) -> tuple[FitResult, Path, bool]:
-    """Fit one trial unless already fitted; write ``<trial>.json`` and ``<trial>.png``."""
-    from etid.fitting.fit import fit, make_problem
+    """Fit one trial unless already fitted; write ``<trial>.json`` (and, with ``figure``, its
+    figure)."""
+    from etid.fitting.fit import fit
+    from etid.fitting.problem import make_problem
 
     path = fit_path(trial.id, out_dir)
     if not force and is_current(path, trial.sha256, options):
@@ -123,14 +84,20 @@ def fit_and_save(
             print(f"[{trial.id}] {msg}", flush=True)
 
     res = fit(make_problem(trial, options), progress=say, data_dir=data_dir)
+    if figure is not None:  # the figure first: a result on disk means its outputs are complete
+        figure(res, trial, path.with_suffix(""), data_dir)
     res.save(path)
-    fit_figure(res, trial, path.with_suffix(""), data_dir)
-    say(f"wrote {path} and {path.with_suffix('.png')}")
+    say(f"wrote {path}" + (f" and {path.with_suffix('.png')}" if figure else ""))
     return res, path, False
 
 
 def _fit_one(
-    trial_id: str, options: dict[str, Any], out_dir: str | None, force: bool, data_dir: str | None
+    trial_id: str,
+    options: dict[str, Any],
+    out_dir: str | None,
+    force: bool,
+    data_dir: str | None,
+    figure: FigureWriter | None = None,
 ) -> dict[str, Any]:
     """Worker: fit one trial (runs in a separate process or on a Dask worker)."""
     from etid.trials import load_trial
@@ -144,6 +111,7 @@ def _fit_one(
             out_dir=Path(out_dir) if out_dir else None,
             force=force,
             data_dir=data_dir,
+            figure=figure,
         )
     except EtidError as exc:
         return {
@@ -156,9 +124,9 @@ def _fit_one(
     return {
         "trial": trial_id,
         "status": "skipped" if skipped else "fitted",
-        "pressure_kPa": r["pressure_kPa"],
-        "flow_Lmin": r["flow_Lmin"],
-        "length_mm": r["length_mm"],
+        "pressure_kPa": r.pressure_kPa,
+        "flow_Lmin": r.flow_Lmin,
+        "length_mm": r.length_mm,
         "wall_time_s": res.wall_time_s,
         "file": str(path),
         "message": "",
@@ -175,6 +143,7 @@ def fit_many(
     scheduler: str | None = None,
     data_dir: str | Path | None = None,
     progress: bool = True,
+    figure: FigureWriter | None = None,
 ) -> pd.DataFrame:
     """Fit several trials in parallel (processes, or a Dask cluster at ``scheduler``)."""
     args = [
@@ -184,6 +153,7 @@ def fit_many(
             str(out_dir) if out_dir else None,
             force,
             str(data_dir) if data_dir else None,
+            figure,
         )
         for tid in trial_ids
     ]

@@ -1,46 +1,55 @@
 """``fit``: multiple-shooting fits of one trial, validated on the exact simulator.
 
-Steps (each recorded in the result):
+Steps (each recorded in the result's :class:`~etid.fitting.result.SolverRecord`):
 
-1. **Screen** (exact simulator): a Latin hypercube over the free parameters' bounds, each
-   point scored with the offsets and flow gain profiled out; the best points become the starts
-   (explicit seed).
-2. **Multiple shooting** (:mod:`etid.shooting`, IPOPT) from each start at the coarsest
+1. **Screen** (exact simulator, :mod:`etid.fitting.starts`): a Latin hypercube over the free
+   parameters' bounds, each point scored with the offsets and flow gain profiled out; the best
+   points become the starts (explicit seed).
+2. **Multiple shooting** (:mod:`etid.fitting.shooting`, IPOPT) from each start at the coarsest
    smoothing; the start whose optimum scores best *on the exact simulator* is continued
    through the sharper stages (continuation), each stage warm-started from the last.
-3. **Polish** on the exact simulator with Nelder–Mead (SciPy) from the best exact point: burst
-   timing is sensitive, and the smooth optimum does not always carry over.
-4. **Validate**: the reported errors are those of the exact simulator.
+3. **Polish** on the exact simulator with Nelder–Mead (:mod:`etid.fitting.polish`) from the
+   best distinct candidates, and from the data's burst thresholds on start-stop trials.
+4. **Validate**: the reported errors are those of the exact simulator; the covariance of the
+   decision variables comes from the exact simulator's residual Jacobian
+   (:mod:`etid.fitting.covariance`).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-from scipy import optimize
-from scipy.stats import qmc
 
 from etid._io import code_version
-from etid.constants import KIND_EVERSION, KIND_FIXED_VOLUME, PRESET_EVTMOD
-from etid.data import Trial
-from etid.data.bursts import find_bursts, threshold_estimates
+from etid.constants import KIND_EVERSION, PRESET_EVTMOD
 from etid.errors import EtidError
-from etid.fitting.problem import FitOptions, FitProblem, Scores, base_parameter_set
-from etid.fitting.result import FitResult
-from etid.fitting.shooting import ShootingNLP, initial_states
+from etid.fitting.covariance import decision_covariance
+from etid.fitting.options import FitOptions
+from etid.fitting.polish import Polished, burst_polish, polish
+from etid.fitting.problem import FitProblem, make_problem
+from etid.fitting.result import (
+    Costs,
+    FitResult,
+    PolishRecord,
+    Scores,
+    ScreenRecord,
+    SolverRecord,
+    StageRecord,
+    StartRecord,
+)
+from etid.fitting.shooting import ShootingNLP, StageResult, initial_states
+from etid.fitting.starts import distinct, screen
 from etid.model import exact
-from etid.model.exact import C_PSENS
-from etid.model.options import ModelOptions, preset
-from etid.model.registry import MODEL_INDEX, MODEL_NAMES, NUISANCE_NAMES, REGISTRY
+from etid.model.registry import MODEL_NAMES, NUISANCE_NAMES, REGISTRY
 from etid.model.sensors import author_nuisance, nuisance_values
 from etid.model.smooth import Smoothing
-from etid.parameter_sets import ParameterSet, parameter_set
-from etid.trials import load_trial
+from etid.parameter_sets import parameter_set
+from etid.trials import Trial, load_trial
 
 Progress = Callable[[str], None]
 code_version()  # the code's version as imported (recorded in every result)
@@ -50,183 +59,50 @@ def _quiet(_: str) -> None:
     return None
 
 
-def _gap_ok(problem: FitProblem, values: Mapping[str, float], gap: float | None = None) -> bool:
-    gap = problem.options.min_threshold_gap_Pa if gap is None else gap
-    pba = values.get("PBA_static", problem.base["PBA_static"])
-    ph = values.get("PHalt_dyn", problem.base["PHalt_dyn"])
-    return pba - ph >= gap - 1e-6
+@dataclass
+class FitRun:
+    """What :func:`run_fit` did: the records of each step and the values it ended at."""
+
+    screen: ScreenRecord
+    starts: list[StartRecord]
+    stages: list[StageRecord]
+    smooth: StageResult
+    """The multiple-shooting stage result that scores best on the exact simulator."""
+    ipopt_exact: tuple[float, dict[str, float]]
+    """(exact cost, values) of the best multiple-shooting result."""
+    final: dict[str, float]
+    sigma: dict[str, float]
+    sigma_floor: dict[str, float] = field(default_factory=dict)
+    polish: PolishRecord | None = None
+    wall_time_s: float = 0.0
 
 
-def screen(problem: FitProblem, rng: np.random.Generator) -> list[tuple[float, dict[str, float]]]:
-    """Exact-simulator costs of a Latin hypercube of free values (t_start = 0), best first."""
-    free = problem.free
-    n = problem.options.n_screen
-    zlo, zhi = problem.z_bounds(free)
-    u = qmc.LatinHypercube(d=len(free), seed=rng).random(n)
-    Z = zlo + u * (zhi - zlo)
-    cands = [{nm: float(problem.from_z(nm, z[i])) for i, nm in enumerate(free)} for z in Z]
-    # half of the points keep the thresholds the data's bursts show (seed §5, steps 2–3)
-    est = threshold_estimates(
-        problem.trial.window(problem.options.t_end_s).data, problem.base["Patm"]
+def _stage_record(nlp: ShootingNLP, r: StageResult, exact_cost: float) -> StageRecord:
+    return StageRecord(
+        smoothing=r.smoothing,
+        mode_time_constant_s=nlp.stage.mode_time_constant_s,
+        status=r.status,
+        success=r.success,
+        iterations=r.iterations,
+        smooth_cost=r.cost,
+        exact_cost=exact_cost,
+        build_time_s=nlp.build_time_s,
+        wall_time_s=r.wall_time_s,
     )
-    est = {k: float(np.clip(v, *problem.bounds(k))) for k, v in est.items() if k in free}
-    for c in cands[: n // 2]:
-        c.update(est)
-    start = {k: v for k, v in problem.start_values().items() if k in free}
-    cands.insert(0, start)
-    gap = problem.options.min_threshold_gap_Pa
-    for c in cands:  # keep the break-away threshold above the stop threshold
-        if "PBA_static" in c and "PHalt_dyn" in c and c["PBA_static"] - c["PHalt_dyn"] < gap:
-            lo = problem.bounds("PHalt_dyn")[0]
-            c["PHalt_dyn"] = max(lo, c["PBA_static"] - gap - 0.5 * abs(c["PHalt_dyn"] - lo))
-    return score_batch(problem, [c for c in cands if _gap_ok(problem, c)], 0.0)
 
 
-def score_batch(
-    problem: FitProblem, cands: list[dict[str, float]], t_start: float
-) -> list[tuple[float, dict[str, float]]]:
-    """Exact-simulator costs of candidate values in one parallel batch, offsets and gain
-    profiled out, best first; candidates whose run is not finite are dropped."""
-    P = np.stack([problem.model_vector(c) for c in cands])
-    rows = problem.exact_rows_batch(P, t_start)
-    out = []
-    for c, p, r in zip(cands, P, rows, strict=True):
-        P_atm = p[MODEL_INDEX["Patm"]]
-        nu = problem.profile_nuisance(r, P_atm, t_start, c)
-        cost = problem.weighted_cost(problem.predictions(r, P_atm, nu))
-        if np.isfinite(cost) and np.all(np.isfinite(r[:, C_PSENS])):
-            out.append((cost, {**c, **{k: nu[k] for k in problem.nuisance}}))
-    out.sort(key=lambda x: x[0])
-    return out
-
-
-def _exact(problem: FitProblem, values: Mapping[str, float]) -> tuple[float, dict[str, float]]:
-    """Exact cost with the non-temporal nuisance profiled; returns (cost, full values)."""
-    cost, nu = problem.evaluate(values, profile=True)
-    full = {
-        **{k: v for k, v in values.items() if k not in NUISANCE_NAMES},
-        **{k: nu[k] for k in problem.nuisance},
-    }
-    return cost, full
-
-
-def polish(
-    problem: FitProblem,
-    values: Mapping[str, float],
-    maxfev: int,
-    min_gap_Pa: float | None = None,
-) -> dict[str, Any]:
-    """Nelder–Mead on the exact simulator over the free parameters and t_start (offsets and
-    gain profiled out), within bounds and keeping PBA − PHalt ≥ the minimum gap."""
-    names = list(problem.free) + (["t_start"] if "t_start" in problem.nuisance else [])
-    zlo, zhi = problem.z_bounds(names)
-    z0 = np.clip([problem.to_z(n, values[n]) for n in names], zlo, zhi)
-    fixed = {k: v for k, v in values.items() if k not in names}
-
-    def unpack(z: np.ndarray) -> dict[str, float]:
-        return {**fixed, **{n: float(problem.from_z(n, z[i])) for i, n in enumerate(names)}}
-
-    def cost(z: np.ndarray) -> float:
-        v = unpack(z)
-        if not _gap_ok(problem, v, min_gap_Pa):
-            return 1e30
-        return problem.evaluate(v)[0]
-
-    step = 0.03 * (zhi - zlo)
-    simplex = [z0]
-    for i in range(len(z0)):
-        zi = z0.copy()
-        zi[i] = zi[i] + step[i] if zi[i] + step[i] <= zhi[i] else zi[i] - step[i]
-        simplex.append(zi)
-    t0 = time.perf_counter()
-    res = optimize.minimize(
-        cost,
-        z0,
-        method="Nelder-Mead",
-        bounds=list(zip(zlo, zhi, strict=True)),
-        options={
-            "maxfev": maxfev,
-            "initial_simplex": np.array(simplex),
-            "xatol": 1e-4,
-            "fatol": 1e-6,
-            "adaptive": True,
-        },
-    )
-    best_cost, best = _exact(problem, unpack(res.x))
-    return {
-        "values": best,
-        "cost": best_cost,
-        "nfev": int(res.nfev),
-        "message": str(res.message),
-        "wall_time_s": time.perf_counter() - t0,
-    }
-
-
-def _same(problem: FitProblem, a: Mapping[str, float], b: Mapping[str, float]) -> bool:
-    """Two candidates closer than 1 % of every free parameter's bound range."""
-    for n in problem.free:
-        lo, hi = problem.z_bounds([n])
-        if abs(problem.to_z(n, a[n]) - problem.to_z(n, b[n])) > 0.01 * (hi[0] - lo[0]):
-            return False
-    return True
-
-
-def burst_polish(
-    problem: FitProblem, values: Mapping[str, float], rng: np.random.Generator, n: int, maxfev: int
-) -> list[dict[str, Any]]:
-    """Polishes started in the bursting basin (when the data show at least two bursts).
-
-    Least squares can reach a steady-growth optimum from which the bursting one is not
-    downhill. Starts: the best candidate with the switching thresholds the data's bursts show
-    (seed §5, steps 2–3) and a Latin hypercube over the other free parameters, scored on the
-    exact simulator; the best ``n`` are polished first with the break-away threshold held half
-    the data's hysteresis above the stop threshold, then freely.
-    """
-    data = problem.trial.window(problem.options.t_end_s).data
-    bursts = find_bursts(data)
-    if len(bursts.ends) < 1 or len(bursts.onsets) < 2:
-        return []
-    est = threshold_estimates(data, problem.base["Patm"])
-    est = {k: float(np.clip(v, *problem.bounds(k))) for k, v in est.items() if k in problem.free}
-    if "PBA_static" not in est or "PHalt_dyn" not in est:
-        return []
-    held_gap = max(
-        problem.options.min_threshold_gap_Pa, 0.5 * (est["PBA_static"] - est["PHalt_dyn"])
-    )
-    # screen the other free parameters with the data's thresholds (exact simulator, batch)
-    others = [k for k in problem.free if k not in est]
-    zlo, zhi = problem.z_bounds(others)
-    u = qmc.LatinHypercube(d=len(others), seed=rng).random(problem.options.n_screen)
-    cands = [{**values, **est}]
-    for z in zlo + u * (zhi - zlo):
-        cands.append(
-            {**values, **est, **{k: float(problem.from_z(k, z[i])) for i, k in enumerate(others)}}
-        )
-    scored = score_batch(problem, cands, float(values.get("t_start", 0.0)))
-    out = []
-    for _, v in scored[:n]:
-        first = polish(problem, v, maxfev // 2, min_gap_Pa=held_gap)
-        out.append(polish(problem, first["values"], maxfev // 2))
-    return out
-
-
-def run_fit(problem: FitProblem, progress: Progress = _quiet) -> dict[str, Any]:
-    """Fit one problem; returns a plain record (see :func:`etid.results.fit_result`)."""
+def run_fit(problem: FitProblem, progress: Progress = _quiet) -> FitRun:
+    """Fit one problem (see the module docstring); the records of every step."""
     t_all = time.perf_counter()
     opt = problem.options
     rng = np.random.default_rng(opt.seed)
-    record: dict[str, Any] = {"stages": [], "starts": []}
 
     t0 = time.perf_counter()
     screened = screen(problem, rng)
-    record["screen"] = {
-        "n": len(screened),
-        "best_cost": screened[0][0],
-        "wall_time_s": time.perf_counter() - t0,
-    }
+    screen_rec = ScreenRecord(len(screened), screened[0][0], time.perf_counter() - t0)
     progress(
         f"screened {len(screened)} points on the exact simulator: best cost "
-        f"{screened[0][0]:.3g} ({record['screen']['wall_time_s']:.1f} s)"
+        f"{screened[0][0]:.3g} ({screen_rec.wall_time_s:.1f} s)"
     )
     starts = [v for _, v in screened[: opt.n_starts]]
     if problem.start is not None and opt.reference_start:
@@ -239,21 +115,22 @@ def run_fit(problem: FitProblem, progress: Progress = _quiet) -> dict[str, Any]:
     # stage 1 from every start; nodes from the start's exact simulation, or (every other
     # start) from the measurements
     nlp = ShootingNLP(problem, stages[0], max_steps[0], max_iters[0])
-    stage1: list[tuple[float, dict[str, float], Any]] = []
+    start_recs: list[StartRecord] = []
+    stage1: list[tuple[float, dict[str, float], StageResult]] = []
     for i, s in enumerate(starts):
         X0 = initial_states(problem, nlp.model, s, from_measurements=bool(i % 2))
         r = nlp.solve(s, X0)
-        c_ex, v_ex = _exact(problem, r.values)
-        record["starts"].append(
-            {
-                "start": i,
-                "nodes_from": "measurements" if i % 2 else "simulation",
-                "status": r.status,
-                "iterations": r.iterations,
-                "smooth_cost": r.cost,
-                "exact_cost": c_ex,
-                "wall_time_s": r.wall_time_s,
-            }
+        c_ex, v_ex = problem.profiled(r.values)
+        start_recs.append(
+            StartRecord(
+                start=i,
+                nodes_from="measurements" if i % 2 else "simulation",
+                status=r.status,
+                iterations=r.iterations,
+                smooth_cost=r.cost,
+                exact_cost=c_ex,
+                wall_time_s=r.wall_time_s,
+            )
         )
         progress(
             f"start {i + 1}/{len(starts)}: {r.status} in {r.iterations} it, smooth cost "
@@ -264,26 +141,26 @@ def run_fit(problem: FitProblem, progress: Progress = _quiet) -> dict[str, Any]:
     best = stage1[0]
     exact_best = (best[0], best[1])
     last = best[2]
-    smooth_best = (best[0], last)  # the stage result that scores best on the exact simulator
-    record["stages"].append(_stage_record(nlp, last, best[0]))
+    smooth_best = last  # the stage result that scores best on the exact simulator
+    stage_recs = [_stage_record(nlp, last, best[0])]
     candidates = [(c, v) for c, v, _ in stage1[: opt.n_polish]]
+    sigma_floor: dict[str, float] = {}
     if opt.reweight:
-        record["sigma_floor"] = dict(problem.sigma_floor)
+        sigma_floor = dict(problem.sigma_floor)
         sigma = problem.reestimate_sigma(exact_best[1])
-        exact_best = _exact(problem, exact_best[1])
-        candidates = [_exact(problem, v) for _, v in candidates]
+        exact_best = problem.profiled(exact_best[1])
+        candidates = [problem.profiled(v) for _, v in candidates]
         progress(
             "noise levels from the residuals: "
             + ", ".join(f"{k} {v:.3g}" for k, v in sigma.items())
         )
-    record["sigma"] = dict(problem.sigma)
 
     # continuation from the best start
     for stage, h, it in zip(stages[1:], max_steps[1:], max_iters[1:], strict=True):
         nlp = ShootingNLP(problem, stage, h, it)
         r = nlp.solve(last.values, last.states)
-        c_ex, v_ex = _exact(problem, r.values)
-        record["stages"].append(_stage_record(nlp, r, c_ex))
+        c_ex, v_ex = problem.profiled(r.values)
+        stage_recs.append(_stage_record(nlp, r, c_ex))
         progress(
             f"smoothing {stage.smoothing:g}: {r.status} in {r.iterations} it, smooth cost "
             f"{r.cost:.3g}, exact {c_ex:.3g} ({r.wall_time_s:.1f} s)"
@@ -293,84 +170,47 @@ def run_fit(problem: FitProblem, progress: Progress = _quiet) -> dict[str, Any]:
         candidates.append((c_ex, v_ex))
         if c_ex < exact_best[0]:
             exact_best = (c_ex, v_ex)
-            smooth_best = (c_ex, r)
-    record["smooth"] = smooth_best[1]
-    record["ipopt_exact"] = {"cost": exact_best[0], "values": exact_best[1]}
+            smooth_best = r
 
+    polish_rec = None
+    final = exact_best[1]
     if opt.polish:
-        # Nelder–Mead on the exact simulator from the best distinct candidates
-        candidates.sort(key=lambda x: x[0])
-        seeds: list[tuple[float, dict[str, float]]] = []
-        for c, v in candidates:
-            if all(not _same(problem, v, w) for _, w in seeds):
-                seeds.append((c, v))
-            if len(seeds) == opt.n_polish:
-                break
-        polished = []
+        seeds = distinct(problem, candidates, opt.n_polish)
+        polished: list[Polished] = []
         for c0, v0 in seeds:
             pol = polish(problem, v0, opt.polish_maxfev)
             progress(
-                f"polish (Nelder–Mead, exact simulator): cost {c0:.3g} → {pol['cost']:.3g} in "
-                f"{pol['nfev']} evaluations ({pol['wall_time_s']:.1f} s)"
+                f"polish (Nelder–Mead, exact simulator): cost {c0:.3g} → {pol.cost:.3g} in "
+                f"{pol.nfev} evaluations ({pol.wall_time_s:.1f} s)"
             )
             polished.append(pol)
         bursts = burst_polish(problem, seeds[0][1], rng, opt.n_burst_starts, opt.polish_maxfev)
         if bursts:
-            best_burst = min(bursts, key=lambda d: d["cost"])
+            best_burst = min(bursts, key=lambda d: d.cost)
             progress(
                 f"bursting starts ({len(bursts)}, data thresholds): best cost "
-                f"{best_burst['cost']:.3g} ({sum(b['wall_time_s'] for b in bursts):.1f} s)"
+                f"{best_burst.cost:.3g} ({sum(b.wall_time_s for b in bursts):.1f} s)"
             )
             polished.extend(bursts)
-        pol = min(polished, key=lambda d: d["cost"])
-        record["polish"] = {k: v for k, v in pol.items() if k != "values"}
-        record["polish"]["n_starts"] = len(polished)
-        final = pol["values"] if pol["cost"] <= exact_best[0] else exact_best[1]
-    else:
-        final = exact_best[1]
-    record["final"] = final
-    record["wall_time_s"] = time.perf_counter() - t_all
-    return record
-
-
-def _stage_record(nlp: ShootingNLP, r: Any, exact_cost: float) -> dict[str, Any]:
-    return {
-        "smoothing": r.smoothing,
-        "mode_time_constant_s": nlp.stage.mode_time_constant_s,
-        "status": r.status,
-        "success": r.success,
-        "iterations": r.iterations,
-        "smooth_cost": r.cost,
-        "exact_cost": exact_cost,
-        "build_time_s": nlp.build_time_s,
-        "wall_time_s": r.wall_time_s,
-    }
+        pol = min(polished, key=lambda d: d.cost)
+        polish_rec = PolishRecord(pol.cost, pol.nfev, pol.message, pol.wall_time_s, len(polished))
+        if pol.cost <= exact_best[0]:
+            final = pol.values
+    return FitRun(
+        screen=screen_rec,
+        starts=start_recs,
+        stages=stage_recs,
+        smooth=smooth_best,
+        ipopt_exact=exact_best,
+        final=final,
+        sigma=dict(problem.sigma),
+        sigma_floor=sigma_floor,
+        polish=polish_rec,
+        wall_time_s=time.perf_counter() - t_all,
+    )
 
 
 # ---- public API ----------------------------------------------------------------------------
-def model_options_for(options: FitOptions) -> ModelOptions:
-    """Model options of a fit: the preset, with the fit's compartments and split."""
-    overrides: dict[str, Any] = {"compartments": options.compartments}
-    if options.split is not None:
-        overrides["split"] = options.split
-    return preset(options.preset, **overrides)
-
-
-def make_problem(
-    trial: Trial, options: FitOptions | None = None, start: ParameterSet | None = None
-) -> FitProblem:
-    """The fit problem of a trial: rig values known, the options' free parameters free."""
-    if trial.info.kind == KIND_FIXED_VOLUME:
-        raise EtidError(
-            f"trial {trial.id} is a fixed-volume fill (no eversion): its source and volume are "
-            "fitted by `etid report fills` (etid.source), not by `etid fit`"
-        )
-    options = options or FitOptions()
-    mo = model_options_for(options)
-    base = base_parameter_set(trial, mo, dict(options.fixed))
-    return FitProblem(trial, options, mo, base, start=start)
-
-
 def hand_tuned_scores(problem: FitProblem, data_dir: str | Path | None = None) -> Scores | None:
     """Exact-simulator scores of the author's hand-tuned set for the trial (his model options,
     his sensor conventions), or None when there is none."""
@@ -402,42 +242,44 @@ def _at_bounds(problem: FitProblem, values: Mapping[str, float]) -> dict[str, st
     return out
 
 
+def _solver_record(run: FitRun) -> SolverRecord:
+    last = run.stages[-1]
+    return SolverRecord(
+        summary=(
+            f"IPOPT multiple shooting, {len(run.starts)} starts × {len(run.stages)} stages "
+            f"(last: {last.status}, {last.iterations} it), Nelder–Mead polish "
+            f"{run.polish.nfev if run.polish else 0} evaluations"
+        ),
+        status=last.status,
+        iterations=int(
+            sum(s.iterations for s in run.stages) + sum(s.iterations for s in run.starts[1:])
+        ),
+        screen=run.screen,
+        starts=run.starts,
+        stages=run.stages,
+        polish=run.polish,
+    )
+
+
 def fit(
     problem: FitProblem, progress: Progress = _quiet, data_dir: str | Path | None = None
 ) -> FitResult:
     """Fit a problem and validate it on the exact simulator (see the module docstring)."""
-    rec = run_fit(problem, progress)
-    final = rec["final"]
-    smooth = rec["smooth"]
+    run = run_fit(problem, progress)
+    final = run.final
     values = {n: final[n] for n in problem.free}
     nuisance = nuisance_values({k: final[k] for k in problem.nuisance})
     ps = problem.parameter_set(values)
     rmse = {
-        "smooth": problem.scores(smooth.smooth_predictions).as_dict(),
-        "exact_ipopt": problem.exact_scores(rec["ipopt_exact"]["values"]).as_dict(),
-        "exact": problem.exact_scores(final).as_dict(),
+        "smooth": problem.scores(run.smooth.smooth_predictions),
+        "exact_ipopt": problem.exact_scores(run.ipopt_exact[1]),
+        "exact": problem.exact_scores(final),
     }
     hand = hand_tuned_scores(problem, data_dir)
     if hand is not None:
-        rmse["hand_tuned"] = hand.as_dict()
-    last_stage = rec["stages"][-1]
-    solver = {
-        "summary": (
-            f"IPOPT multiple shooting, {len(rec['starts'])} starts × "
-            f"{len(rec['stages'])} stages (last: {last_stage['status']}, "
-            f"{last_stage['iterations']} it), Nelder–Mead polish "
-            f"{rec.get('polish', {}).get('nfev', 0)} evaluations"
-        ),
-        "status": last_stage["status"],
-        "iterations": int(
-            sum(s["iterations"] for s in rec["stages"])
-            + sum(s["iterations"] for s in rec["starts"][1:])
-        ),
-        "screen": rec["screen"],
-        "starts": rec["starts"],
-        "stages": rec["stages"],
-        "polish": rec.get("polish"),
-    }
+        rmse["hand_tuned"] = hand
+    decision = {**values, **{k: nuisance[k] for k in problem.nuisance}}
+    cov = decision_covariance(problem, decision)
     window = (float(problem.t[0]), float(problem.t[-1]))
     return FitResult(
         trial_id=problem.trial.id,
@@ -453,14 +295,17 @@ def fit(
         bounds={n: list(problem.bounds(n)) for n in problem.decision_names},
         at_bounds=_at_bounds(problem, {**values, **nuisance}),
         rmse=rmse,
-        cost={"smooth": float(smooth.cost), "exact": float(problem.evaluate(final)[0])},
-        sigma=dict(rec.get("sigma", problem.sigma)),
+        cost=Costs(smooth=float(run.smooth.cost), exact=float(problem.evaluate(final)[0])),
+        sigma=dict(run.sigma),
         weights=dict(problem.weights),
-        solver=solver,
-        wall_time_s=float(rec["wall_time_s"]),
+        solver=_solver_record(run),
+        wall_time_s=float(run.wall_time_s),
         version=code_version(),
         created=datetime.now(UTC).isoformat(timespec="seconds"),
         units={n: REGISTRY[n].unit for n in (*MODEL_NAMES, *NUISANCE_NAMES)},
+        covariance=cov.covariance.tolist(),
+        covariance_names=list(cov.names),
+        **problem.statistics(decision),
     )
 
 

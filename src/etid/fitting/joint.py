@@ -18,15 +18,14 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy import optimize
 
 from etid._io import code_version
-from etid.fitting.fit import _gap_ok, make_problem
-from etid.fitting.problem import FitOptions, FitProblem
-from etid.fitting.result import FitResult
+from etid.fitting.problem import FitProblem, problem_from_result
+from etid.fitting.result import FitResult, SavedResult, Scores
 
 SHARING = {
     "tube": ("Kdrag", "K2drag", "PBA_static", "PHalt_dyn", "threshold_taper", "Lmax"),
@@ -48,13 +47,18 @@ def group_key(kind: str, trial: Any) -> str:
 
 
 @dataclass
-class JointResult:
-    """Shared and per-trial values, and each trial's exact RMSE jointly and separately."""
+class JointResult(SavedResult):
+    """Shared and per-trial values, and each trial's exact RMSE jointly and separately
+    (saved as ``schema = "etid.joint"``)."""
+
+    SCHEMA: ClassVar[str] = "etid.joint"
+    SCHEMA_VERSION: ClassVar[int] = 1
+    WHAT: ClassVar[str] = "etid joint fit"
 
     groups: dict[str, dict[str, float]]
     per_trial: dict[str, dict[str, float]]
-    rmse_joint: dict[str, dict[str, float]]
-    rmse_separate: dict[str, dict[str, float]]
+    rmse_joint: dict[str, Scores]
+    rmse_separate: dict[str, Scores]
     cost_joint: float
     cost_separate: float
     n_parameters_joint: int
@@ -63,11 +67,6 @@ class JointResult:
     cycles: int
     version: dict[str, Any]
     created: str
-
-    def to_dict(self) -> dict[str, Any]:
-        from dataclasses import asdict
-
-        return asdict(self)
 
 
 class JointProblem:
@@ -80,9 +79,7 @@ class JointProblem:
         self.values: dict[str, dict[str, float]] = {}
         for t in self.trials:
             f = self.fits[t.id]
-            opts = FitOptions.from_dict(f.fit_options)
-            pr = make_problem(t, opts)
-            pr.sigma = dict(f.sigma)  # the separate fit's noise levels
+            pr = problem_from_result(f, t)  # with the separate fit's noise levels
             self.problems[t.id] = pr
             self.values[t.id] = {**{n: f.parameters[n] for n in pr.free}, **f.nuisance}
         self.members: dict[str, list[str]] = {}
@@ -106,7 +103,7 @@ class JointProblem:
 
     def trial_cost(self, tid: str) -> float:
         v = self.values[tid]
-        if not _gap_ok(self.problems[tid], v):
+        if not self.problems[tid].thresholds_ordered(v):
             return 1e30
         cost, nu = self.problems[tid].evaluate(v)
         for k in ("P_offset", "flow_gain", "L_offset"):
@@ -179,8 +176,8 @@ def joint_fit(
     rmse_joint, rmse_sep = {}, {}
     for t in trials:
         pr = jp.problems[t.id]
-        rmse_joint[t.id] = pr.exact_scores(jp.values[t.id]).as_dict()
-        rmse_sep[t.id] = dict(jp.fits[t.id].rmse["exact"])
+        rmse_joint[t.id] = pr.exact_scores(jp.values[t.id])
+        rmse_sep[t.id] = jp.fits[t.id].rmse["exact"]
     n_sep = sum(len(jp.problems[t.id].decision_names) for t in trials)
     n_shared = sum(len(v) for k, v in jp.groups.items() if k not in {t.id for t in trials})
     n_local = sum(len(jp.problems[t.id].nuisance) + len(SHARING["trial"]) for t in trials)

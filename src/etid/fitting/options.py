@@ -9,7 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from etid.constants import PRESET_EVTMOD
@@ -34,6 +34,15 @@ DEFAULT_WEIGHTS = {"pressure": 1.8, "flow": 1.0, "length": 2.0, "speed": 0.5}
 residuals (each signal then counts ~1). Pressure ×1.8: plain least squares trades pressure
 for length (the first probe on tube1_t2); length ×2: the flow carries the sensor's lag, which
 the model lacks, and would otherwise pull the growth curve off. A deliberate choice."""
+IPOPT_OPTIONS: tuple[tuple[str, float | int | str], ...] = (
+    ("tol", 1e-7),
+    ("acceptable_tol", 1e-2),
+    ("acceptable_constr_viol_tol", 1e-3),
+    ("acceptable_obj_change_tol", 1e-4),
+    ("acceptable_iter", 6),
+    ("mu_strategy", "adaptive"),
+)
+"""IPOPT's options for every multiple-shooting stage (the iteration cap is per stage)."""
 NOISE_FLOOR_FRACTION = 0.02
 """Noise level per signal = max(point-to-point noise, 2 % of the signal's range): the lab's
 files are processed (smoothed), so their point-to-point noise is far below what any model
@@ -74,6 +83,10 @@ class FitOptions:
     )
     """Continuation: (smoothing, mode time constant [s], max RK4 step [s], IPOPT iterations)
     per stage; RK4 steps resolve the mode time constant (step ≲ 2.5 τ_g)."""
+    ipopt: tuple[tuple[str, float | int | str], ...] = IPOPT_OPTIONS
+    """IPOPT options (name, value); ``max_iter`` comes from ``stages``."""
+    ipopt_print_level: int = 0
+    """IPOPT's print level (0–12), to debug a stage (``--verbose`` twice: 5)."""
     min_threshold_gap_Pa: float = 300.0
     prior_weight: float = 1e-2
     polish: bool = True
@@ -125,6 +138,7 @@ class FitOptions:
         d["weights"] = dict(self.weights)
         d["fixed"] = dict(self.fixed)
         d["stages"] = [list(s) for s in self.stages]
+        d["ipopt"] = dict(self.ipopt)
         return d
 
     @classmethod
@@ -135,6 +149,11 @@ class FitOptions:
         d["weights"] = tuple(dict(d.get("weights", DEFAULT_WEIGHTS)).items())
         d["fixed"] = tuple((k, float(v)) for k, v in dict(d.get("fixed", {})).items())
         d["stages"] = tuple(tuple(s) for s in d.get("stages", cls().stages))
+        d["ipopt"] = tuple(dict(d.get("ipopt", dict(IPOPT_OPTIONS))).items())
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise EtidError(f"fit option {unknown[0]!r}: expected one of {sorted(names)}")
         return cls(**d)
 
     def digest(self) -> str:

@@ -11,13 +11,14 @@ log-scaled parameters); reports are in physical units.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from etid.constants import (
     FLOW,
+    KIND_FIXED_VOLUME,
     L_DOT_REEL,
     L_REEL,
     M3_S_PER_LPM,
@@ -25,12 +26,13 @@ from etid.constants import (
     ROLE_KNOWN,
     T,
 )
-from etid.data.bursts import find_bursts
+from etid.data import Trial, find_bursts
 from etid.data.rig import brake_torque_prior
 from etid.errors import EtidError
 from etid.fitting.options import FitOptions
-from etid.model import exact
-from etid.model.options import ModelOptions
+from etid.fitting.result import FitResult, Scores
+from etid.model import exact, sensors
+from etid.model.options import ModelOptions, preset
 from etid.model.registry import BOUNDS_TABLE, MODEL_INDEX, NUISANCE_NAMES, REGISTRY
 from etid.model.sensors import AUTHOR_FLOW_GAIN_MAY, SIGNALS, nuisance_values
 from etid.parameter_sets import ParameterSet
@@ -61,32 +63,10 @@ def noise_level(y: np.ndarray, floor_fraction: float) -> float:
 
 
 @dataclass
-class Scores:
-    """RMSE per signal in sensor space (pressure kPa gauge; flow L/min on the true-flow scale
-    of the author's comparison, i.e. logged residual ÷ the author's gain for May trials;
-    length mm)."""
-
-    pressure_kPa: float
-    flow_Lmin: float
-    length_mm: float
-    speed_mm_s: float = float("nan")
-
-    def as_dict(self) -> dict[str, float]:
-        return asdict(self)
-
-    def beats(self, other: Scores) -> bool:
-        return (
-            self.pressure_kPa < other.pressure_kPa
-            and self.flow_Lmin < other.flow_Lmin
-            and self.length_mm < other.length_mm
-        )
-
-
-@dataclass
 class FitProblem:
     """Data, model and free parameters of one fit."""
 
-    trial: Any  # etid.trials.Trial
+    trial: Trial
     options: FitOptions
     model_options: ModelOptions
     base: ParameterSet
@@ -230,13 +210,9 @@ class FitProblem:
         )
 
     def predictions(self, rows: np.ndarray, P_atm: float, nu: Mapping[str, float]) -> dict:
-        """Sensor readings predicted from simulator rows and nuisance values."""
-        return {
-            "pressure": rows[:, exact.C_PSENS] - P_atm + nu["P_offset"],
-            "flow": nu["flow_gain"] * rows[:, exact.C_FS],
-            "length": rows[:, exact.C_L] + nu["L_offset"],
-            "speed": rows[:, exact.C_LDOT],
-        }
+        """Sensor readings (:func:`etid.model.sensors.readings`) of simulator rows at the
+        data's sample times."""
+        return sensors.readings(exact.outputs(rows), nu, P_atm)
 
     def profile_nuisance(
         self,
@@ -249,9 +225,10 @@ class FitProblem:
         to bounds); parameters not in ``options.nuisance`` keep ``fixed`` or their defaults."""
         nu = nuisance_values(fixed or {})
         nu["t_start"] = t_start
-        Pg = rows[:, exact.C_PSENS] - P_atm
-        f = rows[:, exact.C_FS]
-        L = rows[:, exact.C_L]
+        out = exact.outputs(rows)
+        Pg = sensors.pressure_reading(out["P_sensor"], P_atm, 0.0)
+        f = out["f_source"]
+        L = out["L"]
         if "P_offset" in self.nuisance:
             nu["P_offset"] = float(
                 np.clip(np.mean(self.y["pressure"] - Pg), *self.bounds("P_offset"))
@@ -287,6 +264,68 @@ class FitProblem:
             c += w[s] * float(np.mean(r * r))
         return c
 
+    def fitted_signals(self) -> tuple[str, ...]:
+        """The signals with a non-zero weight."""
+        return tuple(s for s in SIGNALS if self.weights.get(s, 0.0) != 0.0)
+
+    def residual_vector(self, pred: Mapping[str, np.ndarray], weighted: bool = True) -> np.ndarray:
+        """The residuals of the fitted signals, concatenated in ``SIGNALS`` order: weighted,
+        √(w_s/N)·(ŷ − y)/σ_s, whose sum of squares is :meth:`weighted_cost`; or, unweighted,
+        the noise-normalised (ŷ − y)/σ_s of the likelihood."""
+        n = len(self.t)
+        parts = []
+        for s in self.fitted_signals():
+            w = np.sqrt(self.weights[s] / n) if weighted else 1.0
+            parts.append(w * (pred[s] - self.y[s]) / self.sigma[s])
+        return np.concatenate(parts)
+
+    def residuals(
+        self, values: Mapping[str, float], profile: bool = False, weighted: bool = True
+    ) -> np.ndarray:
+        """The residual vector (:meth:`residual_vector`) of decision values on the exact
+        simulator (offsets and gain as given, or profiled out with ``profile``): the vector a
+        Jacobian is taken of."""
+        p = self.model_vector(values)
+        nu_given = {k: v for k, v in values.items() if k in NUISANCE_NAMES}
+        t0 = float(nu_given.get("t_start", 0.0))
+        rows = self.exact_rows(p, t0)
+        P_atm = p[MODEL_INDEX["Patm"]]
+        nu = (
+            self.profile_nuisance(rows, P_atm, t0, nu_given)
+            if profile
+            else nuisance_values(nu_given)
+        )
+        return self.residual_vector(self.predictions(rows, P_atm, nu), weighted)
+
+    def statistics(self, values: Mapping[str, float]) -> dict[str, float]:
+        """``n_data``, ``n_free``, ``chi2``, ``aic``, ``bic`` of decision values on the exact
+        simulator (see :class:`~etid.fitting.result.FitResult`)."""
+        p = self.model_vector(values)
+        nu = nuisance_values({k: v for k, v in values.items() if k in NUISANCE_NAMES})
+        pred = self.predictions(self.exact_rows(p, nu["t_start"]), p[MODEL_INDEX["Patm"]], nu)
+        chi2, minus_2_log_l, n = 0.0, 0.0, 0
+        for s in self.fitted_signals():
+            r = (pred[s] - self.y[s]) / self.sigma[s]
+            chi2 += float(np.dot(r, r))
+            minus_2_log_l += float(np.dot(r, r)) + len(r) * np.log(2.0 * np.pi * self.sigma[s] ** 2)
+            n += len(r)
+        k = len(self.decision_names)
+        return {
+            "n_data": n,
+            "n_free": k,
+            "chi2": chi2,
+            "aic": minus_2_log_l + 2.0 * k,
+            "bic": minus_2_log_l + k * float(np.log(n)),
+        }
+
+    def thresholds_ordered(self, values: Mapping[str, float], gap: float | None = None) -> bool:
+        """Whether the break-away threshold is at least ``gap`` (default: the options' minimum
+        gap, Pa) above the stop threshold."""
+        gap = self.options.min_threshold_gap_Pa if gap is None else gap
+        pba = values.get("PBA_static", self.base["PBA_static"])
+        ph = values.get("PHalt_dyn", self.base["PHalt_dyn"])
+        return pba - ph >= gap - 1e-6
+
     def scores(self, pred: Mapping[str, np.ndarray]) -> Scores:
         flow_scale = 1.0 / self.author_flow_gain / M3_S_PER_LPM
         rm = {s: float(np.sqrt(np.mean((pred[s] - self.y[s]) ** 2))) for s in SIGNALS}
@@ -308,6 +347,16 @@ class FitProblem:
         )
         cost = self.weighted_cost(self.predictions(rows, P_atm, nu))
         return (cost if np.isfinite(cost) else 1e30), nu
+
+    def profiled(self, values: Mapping[str, float]) -> tuple[float, dict[str, float]]:
+        """(cost, decision values) on the exact simulator with the offsets and gain profiled
+        out: the values carry the profiled nuisance."""
+        cost, nu = self.evaluate(values, profile=True)
+        full = {
+            **{k: v for k, v in values.items() if k not in NUISANCE_NAMES},
+            **{k: nu[k] for k in self.nuisance},
+        }
+        return cost, full
 
     def exact_scores(self, values: Mapping[str, float]) -> Scores:
         p = self.model_vector(values)
@@ -331,3 +380,39 @@ def base_parameter_set(
         source="experiments/rig.toml",
         structure={"compartments": options.compartments, "split": options.split},
     )
+
+
+def model_options_for(options: FitOptions) -> ModelOptions:
+    """Model options of a fit: the preset, with the fit's compartments and split."""
+    overrides: dict[str, Any] = {"compartments": options.compartments}
+    if options.split is not None:
+        overrides["split"] = options.split
+    return preset(options.preset, **overrides)
+
+
+def make_problem(
+    trial: Trial, options: FitOptions | None = None, start: ParameterSet | None = None
+) -> FitProblem:
+    """The fit problem of a trial: rig values known, the options' free parameters free."""
+    if trial.info.kind == KIND_FIXED_VOLUME:
+        raise EtidError(
+            f"trial {trial.id} is a fixed-volume fill (no eversion): its source and volume are "
+            "fitted by `etid report fills` (etid.analysis.fills), not by `etid fit`"
+        )
+    options = options or FitOptions()
+    mo = model_options_for(options)
+    base = base_parameter_set(trial, mo, dict(options.fixed))
+    return FitProblem(trial, options, mo, base, start=start)
+
+
+def problem_from_result(result: FitResult, trial: Trial) -> FitProblem:
+    """The problem a saved fit solved, on its trial, with the noise levels frozen as fitted
+    (so that its cost and residuals are those the fit minimised)."""
+    if trial.sha256 != result.data_sha256:
+        raise EtidError(
+            f"fit of {result.trial_id}: the data changed since the fit (sha256 "
+            f"{trial.sha256[:12]}…, fitted {result.data_sha256[:12]}…): expected the same file"
+        )
+    problem = make_problem(trial, FitOptions.from_dict(result.fit_options))
+    problem.sigma = {**problem.sigma, **result.sigma}
+    return problem

@@ -14,7 +14,6 @@ mode half-way between GROWING and STUCK.
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -24,14 +23,14 @@ import numpy as np
 
 from etid.constants import L_DOT_REEL
 from etid.data.bursts import growing_fraction
+from etid.errors import EtidError
 from etid.fitting.problem import SIGNALS, FitProblem
-from etid.model import exact, physics
+from etid.model import exact, physics, sensors
 from etid.model.registry import MODEL_INDEX, MODEL_NAMES, REGISTRY
 from etid.model.smooth import Smoothing, SmoothModel
 
-OUTPUTS = ("P_sensor", "f_source", "L", "L_dot")
-ENV_IPOPT_PRINT = "ETID_IPOPT_PRINT"
-"""IPOPT's print level (0–12) for debugging a stage; 0 by default."""
+OUTPUTS = tuple(sensors.OUTPUTS.values())
+"""The smooth model's outputs the sensors read (``P_sensor``, ``f_source``, ``L``, ``L_dot``)."""
 GAP_WIDTHS = 4.0
 """Minimum threshold gap in smoothing widths of the pressure switching surfaces."""
 FEASIBLE_VIOLATION = 1e-2
@@ -58,8 +57,6 @@ def _state_scaling(problem: FitProblem, model: SmoothModel) -> tuple[np.ndarray,
     p = problem.base
     RT, P_atm, Vh = p["RT"], p["Patm"], p["Vhousing"]
     V_et_ref = 0.25 * math.pi * p["ET_radius"] ** 2
-    from etid.model import physics
-
     V1, V2 = physics.compartment_volumes(
         Vh, V_et_ref, p["Vsupply_fraction"], problem.model_options.split == "supply_line"
     )
@@ -254,12 +251,12 @@ class ShootingNLP:
         Yk = Ymap(X, ca.repmat(q, 1, N))
         P_atm = p[MODEL_INDEX["Patm"]]
         nu = {k: val.get(k, REGISTRY[k].default) for k in ("P_offset", "flow_gain", "L_offset")}
-        pred = {
-            "pressure": Yk[0, :].T - P_atm + nu["P_offset"],
-            "flow": nu["flow_gain"] * Yk[1, :].T,
-            "length": Yk[2, :].T + nu["L_offset"],
-            "speed": Yk[3, :].T,
-        }
+        if any(n.endswith(("_lag_s", "_delay_s")) for n in problem.nuisance):
+            raise EtidError(
+                "multiple shooting has no sensor lag or delay yet: expected them 0 "
+                "(fit them on the exact simulator)"
+            )
+        pred = sensors.readings({name: Yk[i, :].T for i, name in enumerate(OUTPUTS)}, nu, P_atm)
         w = problem.weights
         res = []
         for sgl in SIGNALS:
@@ -303,16 +300,11 @@ class ShootingNLP:
             ["hess_gamma_x_x"],
         )
         opts = {
-            "ipopt.print_level": int(os.environ.get(ENV_IPOPT_PRINT, "0")),
             "print_time": 0,
+            "ipopt.print_level": int(problem.options.ipopt_print_level),
             "ipopt.max_iter": int(max_iter),
-            "ipopt.tol": 1e-7,
-            "ipopt.acceptable_tol": 1e-2,
-            "ipopt.acceptable_constr_viol_tol": 1e-3,
-            "ipopt.acceptable_obj_change_tol": 1e-4,
-            "ipopt.acceptable_iter": 6,
-            "ipopt.mu_strategy": "adaptive",
             "ipopt.sb": "yes",
+            **{f"ipopt.{k}": v for k, v in problem.options.ipopt},
         }
         if hessian == "gauss-newton":
             opts["hess_lag"] = hess

@@ -305,3 +305,12 @@ def run_batch(
     L_tab, R_tab = options.radius_arrays()
     _run_batch(P, options.encoded(), L_tab, R_tab, float(dt), int(n_steps), rec, out)
     return out
+
+
+OUTPUT_COLUMNS = {"P_sensor": C_PSENS, "f_source": C_FS, "L": C_L, "L_dot": C_LDOT}
+"""Columns of the model outputs the sensors read (:data:`etid.model.sensors.OUTPUTS`)."""
+
+
+def outputs(rows: np.ndarray) -> dict[str, np.ndarray]:
+    """The sensed model outputs of simulator rows (last axis: columns)."""
+    return {name: rows[..., c] for name, c in OUTPUT_COLUMNS.items()}

@@ -112,14 +112,15 @@ def lag_rate(y_sensed: Any, y_true: Any, tau_s: Any) -> Any:
     return (y_true - y_sensed) / tau_s
 
 
-def lagged(y: np.ndarray, dt_s: float, tau_s: float) -> np.ndarray:
+def lagged(y: np.ndarray, dt_s: float, tau_s: float, y_before: float | None = None) -> np.ndarray:
     """``y`` (uniform step ``dt_s``) through the lag :func:`lag_rate`, integrated exactly for an
-    input held over each step; the sensor starts at rest at ``y[0]``."""
+    input held over each step; the sensor starts settled at ``y_before`` (default ``y[0]``)."""
     y = np.asarray(y, float)
     if tau_s <= 0.0 or len(y) == 0:
         return y
     a = math.exp(-dt_s / tau_s)
-    out, _ = lfilter([1.0 - a], [1.0, -a], y, zi=[a * y[0]])
+    y0 = y[0] if y_before is None else y_before
+    out, _ = lfilter([1.0 - a], [1.0, -a], y, zi=[a * y0])
     return out
 
 
@@ -135,17 +136,20 @@ def sensed_at(
     nu: Mapping[str, float],
     P_atm: float,
 ) -> dict[str, np.ndarray]:
-    """Readings at data times ``t_data`` of outputs on a uniform model grid ``t_model``, with
-    each signal's lag and delay (the sensor is at its first value before the model starts)."""
+    """Readings at data times ``t_data`` of outputs on a uniform model grid ``t_model`` (from
+    0), with each signal's lag and delay. Before the model starts the rig is at rest at
+    atmospheric pressure with no flow, and the sensors read that."""
     dt = float(t_model[1] - t_model[0]) if len(t_model) > 1 else 1.0
     nu = nuisance_values(nu)
     on_grid = readings(outputs, nu, P_atm)
+    rest_outputs = {"P_sensor": P_atm, "f_source": 0.0, "L": outputs["L"][0], "L_dot": 0.0}
+    rest = readings(rest_outputs, nu, P_atm)
     out = {}
     for s, y in on_grid.items():
         tau = nu.get(f"{s}_lag_s", 0.0)
         delay = nu.get(f"{s}_delay_s", 0.0)
-        y = lagged(np.asarray(y, float), dt, tau)
-        out[s] = np.interp(t_data - nu["t_start"] - delay, t_model, y)
+        y = lagged(np.asarray(y, float), dt, tau, float(rest[s]))
+        out[s] = np.interp(t_data - nu["t_start"] - delay, t_model, y, left=float(rest[s]))
     return out
 
 

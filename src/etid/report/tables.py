@@ -28,23 +28,19 @@ def fits_frame(directory: Path | None = None) -> pd.DataFrame:
         row = {
             "trial": r.trial_id,
             "model": f"{r.model_options.get('compartments')}c/{r.model_options.get('split')}",
-            "P_kPa": e["pressure_kPa"],
-            "flow_Lmin": e["flow_Lmin"],
-            "L_mm": e["length_mm"],
+            "P_kPa": e.pressure_kPa,
+            "flow_Lmin": e.flow_Lmin,
+            "L_mm": e.length_mm,
         }
         if h:
             row.update(
                 {
-                    "hand_P_kPa": h["pressure_kPa"],
-                    "hand_flow_Lmin": h["flow_Lmin"],
-                    "hand_L_mm": h["length_mm"],
+                    "hand_P_kPa": h.pressure_kPa,
+                    "hand_flow_Lmin": h.flow_Lmin,
+                    "hand_L_mm": h.length_mm,
                 }
             )
-            row["beats_hand"] = (
-                e["pressure_kPa"] < h["pressure_kPa"]
-                and e["flow_Lmin"] < h["flow_Lmin"]
-                and e["length_mm"] < h["length_mm"]
-            )
+            row["beats_hand"] = e.beats(h)
         row["flow_gain"] = r.nuisance.get("flow_gain")
         row["at_bounds"] = ", ".join(f"{k}({v[0]})" for k, v in sorted(r.at_bounds.items()))
         row["wall_s"] = r.wall_time_s
@@ -166,13 +162,13 @@ def compartment_table(directory: Path | None = None) -> pd.DataFrame:
         rows.append(
             {
                 "trial": tid,
-                "two_P_kPa": a["pressure_kPa"],
-                "one_P_kPa": b["pressure_kPa"],
-                "two_flow_Lmin": a["flow_Lmin"],
-                "one_flow_Lmin": b["flow_Lmin"],
-                "two_L_mm": a["length_mm"],
-                "one_L_mm": b["length_mm"],
-                "two_cost": two[tid].cost["exact"],
+                "two_P_kPa": a.pressure_kPa,
+                "one_P_kPa": b.pressure_kPa,
+                "two_flow_Lmin": a.flow_Lmin,
+                "one_flow_Lmin": b.flow_Lmin,
+                "two_L_mm": a.length_mm,
+                "one_L_mm": b.length_mm,
+                "two_cost": two[tid].cost.exact,
                 "one_cost_at_two_sigma": _cost_at(one[tid], two[tid].sigma),
                 "prefers": "",
             }
@@ -184,20 +180,19 @@ def compartment_table(directory: Path | None = None) -> pd.DataFrame:
 
 def _cost_at(fit: FitResult, sigma: dict[str, float]) -> float:
     """A fit's exact weighted cost evaluated with other noise levels."""
-    from etid.fitting.fit import make_problem
-    from etid.fitting.problem import FitOptions
+    from etid.fitting.problem import problem_from_result
     from etid.trials import load_trial
 
-    pr = make_problem(load_trial(fit.trial_id), FitOptions.from_dict(fit.fit_options))
+    pr = problem_from_result(fit, load_trial(fit.trial_id))
     pr.sigma = dict(sigma)
-    return pr.evaluate({**fit.parameters, **fit.nuisance})[0]
+    return pr.evaluate(fit.values)[0]
 
 
 def gain_report(
     directory: Path | None = None, data_dir: Path | None = None, figure: str | None = None
 ) -> pd.DataFrame:
     """The flow-sensor gain per trial: mass balance (independent of any fit) beside the
-    fits' estimate with its least-squares standard error."""
+    fits' estimate with its standard error."""
     import numpy as np
 
     from etid.analysis import flowgain
@@ -229,27 +224,23 @@ def gain_report(
     out = pd.DataFrame(rows)
     out.attrs["summary"] = table.attrs.get("summary", {})
     if figure:
-        for p in flowgain.gain_figure(table, figure, data_dir=data_dir):
+        from etid.report.figures.gain import gain_figure
+
+        for p in gain_figure(table, figure, data_dir=data_dir):
             print(f"wrote {p}")
     return out
 
 
 def _gain_stderr(fit: FitResult) -> float:
-    """Least-squares standard error of a fit's flow gain (logged = g·f, f from the exact
-    simulation): σ_flow/√Σf²."""
-    import numpy as np
+    """Standard error of a fit's flow gain from its covariance (exact-simulator Jacobian, with
+    the residual-correlation correction; :mod:`etid.fitting.covariance`); NaN without one."""
+    import math
 
-    from etid.fitting.fit import make_problem
-    from etid.fitting.problem import FitOptions
-    from etid.model import exact
-    from etid.trials import load_trial
-
-    pr = make_problem(load_trial(fit.trial_id), FitOptions.from_dict(fit.fit_options))
-    rows = pr.exact_rows(pr.model_vector(fit.parameters), fit.nuisance["t_start"])
-    f = rows[:, exact.C_FS]
-    resid = pr.y["flow"] - fit.nuisance["flow_gain"] * f
-    s = float(np.sqrt(np.sum(resid**2) / max(len(f) - 1, 1)))
-    return s / float(np.sqrt(np.sum(f**2)))
+    if not fit.covariance or not fit.covariance_names or "flow_gain" not in fit.covariance_names:
+        return float("nan")
+    i = fit.covariance_names.index("flow_gain")
+    v = fit.covariance[i][i]
+    return math.sqrt(v) if v is not None and v >= 0 else float("nan")
 
 
 def gain_summary(df: pd.DataFrame) -> str:
@@ -274,12 +265,12 @@ def joint_table(res, as_markdown: bool = False) -> str:
         rows.append(
             {
                 "trial": tid,
-                "joint_P_kPa": j["pressure_kPa"],
-                "sep_P_kPa": s["pressure_kPa"],
-                "joint_flow_Lmin": j["flow_Lmin"],
-                "sep_flow_Lmin": s["flow_Lmin"],
-                "joint_L_mm": j["length_mm"],
-                "sep_L_mm": s["length_mm"],
+                "joint_P_kPa": j.pressure_kPa,
+                "sep_P_kPa": s.pressure_kPa,
+                "joint_flow_Lmin": j.flow_Lmin,
+                "sep_flow_Lmin": s.flow_Lmin,
+                "joint_L_mm": j.length_mm,
+                "sep_L_mm": s.length_mm,
             }
         )
     df = pd.DataFrame(rows)
