@@ -1,11 +1,14 @@
-"""Files and provenance: atomic writes, JSON of NumPy values, and the code's version.
+"""Files and provenance: atomic writes, reading text, JSON of NumPy values, the code's version.
 
 Files are written atomically (temp file in the same folder, then rename), so an interrupted
-run never leaves a half-written result.
+run never leaves a half-written result. A file that cannot be read or written (missing, in an
+unreadable folder, a full disk, binary or UTF-16 where UTF-8 text is expected) is a one-line
+:class:`~etid.errors.EtidError` naming the path.
 """
 
 from __future__ import annotations
 
+import errno
 import functools
 import json
 import os
@@ -16,11 +19,31 @@ from typing import Any
 import numpy as np
 
 
+def os_error(path: str | Path, action: str, exc: OSError) -> Exception:
+    """A one-line error for an operating-system failure on ``path`` (``action``: "write")."""
+    from etid.errors import EtidError
+
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        reason += " (the disk or quota is full: free some space and run again)"
+    elif exc.errno in (errno.EACCES, errno.EPERM):
+        reason += " (expected permission to " + action + " it and to enter its folders)"
+    return EtidError(f"{path}: cannot {action}: {reason}")
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder, then rename)."""
+    """Write ``data`` to ``path`` atomically (temp file in the same folder, then rename).
+
+    Raises:
+        EtidError: the folder cannot be created or written, or the disk is full (nothing is
+            left behind: the temp file is removed and an existing ``path`` is untouched).
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise os_error(path, "write", exc) from None
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -30,6 +53,9 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise os_error(path, "write", exc) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -106,16 +132,52 @@ def write_json(path: str | Path, obj: Any) -> Path:
     return atomic_write_text(path, json.dumps(jsonable(obj), indent=1) + "\n")
 
 
+def read_bytes(path: str | Path, what: str) -> bytes:
+    """The bytes of a file; missing, a folder or unreadable is a one-line error naming it."""
+    from etid.errors import EtidError
+
+    path = Path(path)
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise EtidError(f"{path}: not found (expected {what})") from None
+    except IsADirectoryError:
+        raise EtidError(f"{path}: is a folder (expected {what})") from None
+    except OSError as exc:
+        raise os_error(path, "read", exc) from None
+
+
+def decode_text(raw: bytes, path: str | Path, what: str) -> str:
+    """UTF-8 text (a BOM allowed); binary and UTF-16 files are one-line errors naming ``path``."""
+    from etid.errors import EtidError
+
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")) or (
+        len(raw) >= 4 and raw[1:4:2] == b"\x00\x00" and raw[0:4:2] != b"\x00\x00"
+    ):
+        raise EtidError(f"{path}: UTF-16 text (expected {what} as UTF-8 text: save it as UTF-8)")
+    if b"\x00" in raw:
+        raise EtidError(f"{path}: binary file (expected {what} as UTF-8 text)")
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise EtidError(
+            f"{path}: byte {exc.start} is not UTF-8 (expected {what} as UTF-8 text)"
+        ) from None
+
+
+def read_text(path: str | Path, what: str) -> str:
+    """A UTF-8 text file (see :func:`read_bytes` and :func:`decode_text`)."""
+    return decode_text(read_bytes(path, what), path, what)
+
+
 def read_json(path: str | Path, what: str) -> Any:
     """The JSON document at ``path``; a missing or broken file is a one-line error naming it."""
     from etid.errors import EtidError
 
-    path = Path(path)
-    if not path.is_file():
-        raise EtidError(f"{path}: {what} not found")
+    text = read_text(path, what)
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
         raise EtidError(f"{path}: not valid JSON ({exc}); expected {what}") from None
 
 
@@ -129,6 +191,8 @@ def check_writable(path: str | Path) -> Path:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise EtidError(f"{folder}: cannot create the output folder ({exc.strerror})") from None
-    if not os.access(folder, os.W_OK):
+    if not os.access(folder, os.W_OK | os.X_OK):
         raise EtidError(f"{folder}: output folder is not writable (expected write permission)")
+    if path.is_dir():
+        raise EtidError(f"{path}: is a folder (expected the name of a file to write)")
     return path

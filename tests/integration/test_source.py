@@ -46,8 +46,8 @@ def synthetic_fill(seed: int = SEED) -> Trial:
             "Psource": P_atm + TRUTH["Psource_gauge"],
             "Rsource": TRUTH["Rsource"],
             "Vhousing": TRUTH["Vhousing"],
-            "PBA_static": 1.0e9,
-            "PHalt_dyn": 0.0,
+            "PBA_static": source.HELD_BREAKAWAY_PA,  # never reached: the tube never moves
+            "PHalt_dyn": source.HELD_STOP_PA,
         }
     )
     opts = preset("evtmod").replace(

@@ -2,7 +2,10 @@
 
 Each module may import only from its own layer or the layers below it, so that the physics
 never depends on a fit, a fit never on a report, and a new model effect touches the model
-only. The layers, bottom up, are those of the README's "Architecture" section.
+only. The layers, bottom up, are those of the README's "Architecture" section. Two modules sit
+below their package: the parameter registry (``etid.model.registry``: names, units, domains),
+which the data layer's rig reader validates against, and ``etid.cli_common``, the command-line
+conventions every package's ``add_parser`` uses.
 """
 
 from __future__ import annotations
@@ -15,8 +18,8 @@ import pytest
 import etid
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("etid._version", "etid.errors", "etid.constants", "etid.paths", "etid._io"),
-    ("etid.data",),
+    ("etid._version", "etid.errors", "etid.constants", "etid.paths", "etid._io", "etid.cli_common"),
+    ("etid.data", "etid.model.registry"),
     ("etid.model",),
     ("etid.parameter_sets", "etid.simulate", "etid.demo", "etid.synthetic", "etid.trials"),
     ("etid.fitting",),
@@ -100,7 +103,14 @@ def test_imports_go_down_the_layers(path: Path) -> None:
 
 def test_every_layer_exists_or_is_planned() -> None:
     """The layers name real packages (or the ones the issues plan)."""
-    planned = {"etid.synthetic", "etid.identify", "etid.diagnose", "etid.tune", "etid.__main__"}
+    planned = {
+        "etid.synthetic",
+        "etid.identify",
+        "etid.diagnose",
+        "etid.tune",
+        "etid.__main__",
+        "etid.cli_common",
+    }
     for names in LAYERS:
         for name in names:
             rel = Path(*name.split(".")[1:])

@@ -236,7 +236,7 @@ def test_data_file_hash_stays_a_string(tmp_path: Path, digest: str) -> None:
 
 
 def test_missing_file(tmp_path: Path) -> None:
-    with pytest.raises(EtidError, match="parameter file not found"):
+    with pytest.raises(EtidError, match=r"absent\.toml: not found"):
         read_parameter_file(tmp_path / "absent.toml")
 
 

@@ -161,7 +161,7 @@ def test_a_string_where_a_number_belongs_is_named(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("content", "match"),
     [
-        (None, "etid fit not found"),
+        (None, "not found \\(expected etid fit\\)"),
         ("{truncated", "not valid JSON"),
         (json.dumps({"schema": SCHEMA, "schema_version": 1, "trial_id": "x"}), "incomplete"),
     ],
@@ -218,7 +218,7 @@ def test_failed_write_keeps_the_old_file(tmp_path: Path, monkeypatch: pytest.Mon
         raise OSError("disk full")
 
     monkeypatch.setattr(os, "replace", broken_replace)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(EtidError, match=r"fit\.json: cannot write: disk full"):
         atomic_write_text(target, "new\n")
     monkeypatch.undo()
     assert target.read_text() == "old\n"

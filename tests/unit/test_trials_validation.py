@@ -361,8 +361,8 @@ def test_duplicate_column(tmp_path: Path) -> None:
 # ---- rig files -------------------------------------------------------------------------------
 def test_load_rig_toml_and_json(tmp_path: Path) -> None:
     toml = tmp_path / "rig.toml"
-    toml.write_text('name = "x"\n[known]\nrReel = 0.0109\nJ = 3\n[other]\na = "b"\n')
-    assert trials.load_rig(toml) == {"rReel": 0.0109, "J": 3.0}
+    toml.write_text('name = "x"\n[known]\nrReel = 0.0109\nJ = 3e-4\n[other]\na = "b"\n')
+    assert trials.load_rig(toml) == {"rReel": 0.0109, "J": 3e-4}
     flat = tmp_path / "flat.json"
     flat.write_text(json.dumps({"name": "mine", "Vhousing": 1.2e-3}))
     assert trials.load_rig(flat) == {"Vhousing": 1.2e-3}

@@ -102,8 +102,11 @@ SHUTOFF_MIN_DROP = 0.01
 """... while the gauge pressure falls by more than this fraction of its level ..."""
 SHUTOFF_MIN_DROP_PA = 200.0
 """... and by more than this (Pa, five times the plateau's noise)."""
-HELD_BREAKAWAY_PA = 1.0e9
-"""Break-away threshold that is never reached: the tube never moves."""
+HELD_BREAKAWAY_PA = REGISTRY["PBA_static"].domain.upper
+"""Break-away threshold that is never reached (10 bar absolute, the top of its domain): the
+tube never moves."""
+HELD_STOP_PA = REGISTRY["PHalt_dyn"].domain.lower
+"""Stop threshold of the held tube (the bottom of its domain; never used, it never grows)."""
 PLATEAU_S = 2.0
 """Length (s) of the end of the fit window taken as the pressure plateau."""
 DT = 2.5e-4
@@ -114,7 +117,7 @@ RECORD_EVERY = 4
 # decision variables: name -> (scale for the optimiser, lower, upper)
 _BOX: dict[str, tuple[float, float, float]] = {
     "Psource_gauge": (1.0e3, 0.0, 8.0e4),
-    "Rsource": (1.0e6, 1.0e5, 1.0e9),
+    "Rsource": (1.0e6, REGISTRY["Rsource"].domain.lower, 1.0e9),
     "Vhousing": (1.0e-4, *REGISTRY["Vhousing"].wide_bounds),  # type: ignore[misc]
     "ET_Res_ratio": (0.1, *REGISTRY["ET_Res_ratio"].wide_bounds),  # type: ignore[misc]
     "G_leak": (1.0e-10, 0.0, 1.0e-7),
@@ -359,7 +362,7 @@ def _simulate_fill(
         "Psource": Ps_eq,
         "Vhousing": v["Vhousing"],
         "PBA_static": HELD_BREAKAWAY_PA,
-        "PHalt_dyn": 0.0,
+        "PHalt_dyn": HELD_STOP_PA,
     }
     traj = simulate(
         ParameterSet(values, name="fill"),

@@ -10,7 +10,9 @@ from pathlib import Path
 from typing import Any
 
 from etid import paths
+from etid._io import read_text
 from etid.errors import EtidError
+from etid.model.registry import REGISTRY, suggest
 
 
 def rig_path() -> Path:
@@ -23,12 +25,14 @@ def load_rig(path: str | Path) -> dict[str, float]:
 
     ``.toml``: the ``[known]`` table (like ``experiments/rig.toml``; other tables are
     ignored). ``.json``: an object with a ``"known"`` object, or a flat object of
-    ``name: number`` (string ``name``/``description`` entries are skipped). Values must be
-    finite numbers; the parameter names are checked later by the parameter registry.
+    ``name: number`` (string ``name``/``description`` entries are skipped). Each name must be
+    a model parameter of the registry (a misspelt one is refused with a suggestion: a typo
+    must not leave the default in force) and each value a number inside its physical domain
+    (booleans are not numbers).
 
     Raises:
-        EtidError: file missing or unreadable, unsupported type, or a bad value (the
-            message names the file and the key).
+        EtidError: file missing or unreadable, unsupported type, an unknown name or a bad
+            value (the message names the file and the key).
     """
     path = Path(path)
     fname = path.name
@@ -37,20 +41,20 @@ def load_rig(path: str | Path) -> dict[str, float]:
         raise EtidError(
             f"{fname}: unsupported rig file type '{path.suffix}' (expected .toml or .json)"
         )
-    if not path.is_file():
+    if not path.exists():
         raise EtidError(f"{fname}: not found at {path} (expected a rig description file)")
+    text = read_text(path, "a rig description (.toml or .json)")
     prefix = ""
     try:
         if suffix == ".toml":
-            with path.open("rb") as fh:
-                doc: Any = tomllib.load(fh)
+            doc: Any = tomllib.loads(text)
             if not isinstance(doc.get("known"), dict):
                 raise EtidError(
                     f"{fname}: no [known] table (expected [known] with name = value, SI units)"
                 )
             known, prefix = doc["known"], "known."
         else:
-            doc = json.loads(path.read_text(encoding="utf-8"))
+            doc = json.loads(text)
             if not isinstance(doc, dict):
                 raise EtidError(f"{fname}: top level is not an object (expected {{name: value}})")
             if "known" in doc:
@@ -63,15 +67,32 @@ def load_rig(path: str | Path) -> dict[str, float]:
                     for k, v in doc.items()
                     if not (k in ("name", "description") and isinstance(v, str))
                 }
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
         kind = "TOML" if suffix == ".toml" else "JSON"
         raise EtidError(f"{fname}: not valid {kind}: {exc} (expected a rig description)") from None
+    model_names = [n for n, p in REGISTRY.items() if p.in_model]
     out: dict[str, float] = {}
     for key, value in known.items():
+        name = str(key)
+        where = f"{fname}: {prefix}{name}"
+        if name not in REGISTRY:
+            raise EtidError(
+                f"{where}: unknown parameter{suggest(name, model_names)} (expected a model "
+                "parameter of the registry, see `etid params`)"
+            )
+        p = REGISTRY[name]
+        if not p.in_model:
+            raise EtidError(
+                f"{where}: a sensor parameter, fitted per trial (expected a model parameter)"
+            )
         ok = isinstance(value, int | float) and not isinstance(value, bool)
         if not ok or not math.isfinite(value):
-            raise EtidError(f"{fname}: {prefix}{key} = {value!r} (expected a finite number)")
-        out[str(key)] = float(value)
+            raise EtidError(f"{where} = {value!r} (expected a finite number in {p.unit})")
+        if value not in p.domain:
+            raise EtidError(
+                f"{where} = {value!r}: outside its domain {p.domain.describe(name, p.unit)}"
+            )
+        out[name] = float(value)
     return out
 
 
@@ -90,8 +111,8 @@ def brake_torque_prior(friction: str | None) -> tuple[float, float] | None:
     (``experiments/rig.toml``, ``[brake_torque_prior]``), or None."""
     path = rig_path()
     try:
-        table = tomllib.loads(path.read_text()).get("brake_torque_prior", {})
-    except (OSError, tomllib.TOMLDecodeError):
+        table = tomllib.loads(path.read_text(encoding="utf-8")).get("brake_torque_prior", {})
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
         return None
     value = table.get(friction) if friction else None
     if value is None:

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from etid.constants import PRESET_EVTMOD
 from etid.errors import EtidError
-from etid.model.registry import BOUNDS_TABLE, BOUNDS_WIDE, NUISANCE_NAMES, REGISTRY
+from etid.model.registry import BOUNDS_TABLE, BOUNDS_WIDE, NUISANCE_NAMES, REGISTRY, check_value
 
 DEFAULT_FREE = (
     "Psource",
@@ -110,8 +111,61 @@ class FitOptions:
                 raise EtidError(f"nuisance parameter {n!r}: expected one of {NUISANCE_NAMES}")
         if self.bounds not in (BOUNDS_TABLE, BOUNDS_WIDE):
             raise EtidError(f"bounds {self.bounds!r}: expected table or wide")
-        if self.compartments not in (1, 2):
+        if self.compartments not in (1, 2) or isinstance(self.compartments, bool):
             raise EtidError(f"model {self.compartments!r}: expected one or two compartments")
+        self._check_budget()
+
+    def _check_budget(self) -> None:
+        """Counts, window, step and seed as a fit can use them: refused in one line, never
+        replaced by a default (``--starts 0``, ``--seed -1``, ``--t-end 0``)."""
+
+        def integer(name: str, lowest: int) -> int:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lowest:
+                raise EtidError(f"fit option {name} = {v!r}: expected an integer ≥ {lowest}")
+            return v
+
+        def number(name: str, ok, expected: str) -> None:
+            v = getattr(self, name)
+            good = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            if not good or not ok(v):
+                raise EtidError(f"fit option {name} = {v!r}: expected {expected}")
+
+        integer("seed", 0)
+        n_screen = integer("n_screen", 1)
+        if integer("n_starts", 1) > n_screen:
+            raise EtidError(
+                f"fit option n_starts = {self.n_starts}: expected at most n_screen = {n_screen} "
+                "(the starts are the best screened points)"
+            )
+        integer("n_polish", 0)
+        integer("n_burst_starts", 0)
+        integer("polish_maxfev", 1)
+        if integer("ipopt_print_level", 0) > 12:
+            raise EtidError(
+                f"fit option ipopt_print_level = {self.ipopt_print_level}: expected ≤ 12"
+            )
+        number("t_end_s", lambda v: v > 0, "a window end > 0 s")
+        number("dt_exact_s", lambda v: 0 < v <= 0.05, "a step in (0, 0.05] s")
+        number("noise_floor_fraction", lambda v: 0 <= v < 1, "a fraction in [0, 1)")
+        number("prior_weight", lambda v: v >= 0, "a weight ≥ 0")
+        number("min_threshold_gap_Pa", lambda v: v >= 0, "a pressure gap ≥ 0 Pa")
+        if not self.stages:
+            raise EtidError("fit option stages = (): expected at least one continuation stage")
+        for i, stage in enumerate(self.stages):
+            ok = len(stage) == 4 and all(
+                isinstance(x, int | float) and not isinstance(x, bool) and x > 0 for x in stage
+            )
+            if not ok or not isinstance(stage[3], int):
+                raise EtidError(
+                    f"fit option stages[{i}] = {stage!r}: expected (smoothing, mode time "
+                    "constant s, max step s, iterations), all > 0, iterations an integer"
+                )
+        for signal, w in self.weights:
+            if isinstance(w, bool) or not isinstance(w, int | float) or not (w >= 0):
+                raise EtidError(f"fit option weights.{signal} = {w!r}: expected a weight ≥ 0")
+        for n, v in self.fixed:
+            check_value(n, v, where="fit option fixed: ")
 
     @classmethod
     def quick(cls, **overrides: Any) -> FitOptions:

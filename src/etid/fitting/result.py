@@ -51,6 +51,15 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
             raise EtidError(f"{where}: {value!r} (expected a list)")
         return [_convert(args[0], v, f"{where}[{i}]") for i, v in enumerate(value)]
     if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise EtidError(f"{where}: {value!r} (expected a list)")
+        if len(args) == 2 and args[1] is not Ellipsis:
+            if len(value) != 2:
+                raise EtidError(f"{where}: {value!r} (expected 2 values)")
+            return tuple(
+                _convert(a, v, f"{where}[{i}]")
+                for i, (a, v) in enumerate(zip(args, value, strict=True))
+            )
         return tuple(value)
     if origin is dict and len(args) == 2:
         if not isinstance(value, dict):
@@ -63,6 +72,14 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise EtidError(f"{where}: {value!r} (expected an integer)")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise EtidError(f"{where}: {value!r} (expected text)")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise EtidError(f"{where}: {value!r} (expected true or false)")
         return value
     if tp is np.ndarray:
         return np.asarray([np.nan if v is None else v for v in value])
@@ -147,14 +164,21 @@ class SavedResult:
                 "expected the file as etid saved it: refit to regenerate it)"
             )
         try:
-            return record_from_dict(cls, cls._upgrade(d, version))
+            result = record_from_dict(cls, cls._upgrade(d, version))
+            result._validate()
         except EtidError as exc:
             raise EtidError(f"{where}: {exc}") from None
+        return result
 
     @classmethod
     def _upgrade(cls, d: dict[str, Any], version: int) -> dict[str, Any]:
         """A document of an older schema version in the current shape."""
         return d
+
+    def _validate(self) -> None:
+        """What the record's types cannot say (a subclass raises an EtidError naming the
+        field): every consumer of a loaded result may then rely on it."""
+        return None
 
     def save(self, path: str | Path) -> Path:
         """Write as JSON, atomically."""
@@ -392,3 +416,28 @@ class FitResult(SavedResult):
     def _upgrade(cls, d: dict[str, Any], version: int) -> dict[str, Any]:
         # version 1 had the same records as plain dicts; nothing to rename
         return d
+
+    def _validate(self) -> None:
+        """The exact simulator's scores are present, every value is a parameter of the
+        registry inside its physical domain, the free ones are among them, the window is
+        ordered."""
+        from etid.model.registry import REGISTRY, check_value
+
+        if not self.trial_id:
+            raise EtidError("trial_id: empty (expected the trial's id)")
+        if "exact" not in self.rmse:
+            raise EtidError(
+                f"rmse: {sorted(self.rmse)!r} has no 'exact' scores (expected the exact "
+                "simulator's RMSE per signal)"
+            )
+        for group in ("parameters", "nuisance"):
+            for name, value in getattr(self, group).items():
+                if name not in REGISTRY:
+                    raise EtidError(f"{group}.{name}: not a parameter of the registry")
+                check_value(name, value, where=f"{group}: ")
+        missing = [n for n in self.free if n not in self.parameters]
+        if missing:
+            raise EtidError(f"free: {missing[0]!r} has no value in parameters")
+        t0, t1 = self.window_s
+        if not (math.isfinite(t0) and math.isfinite(t1) and t0 < t1):
+            raise EtidError(f"window_s: {list(self.window_s)!r} (expected [start, end] in s)")

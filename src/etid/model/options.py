@@ -114,6 +114,7 @@ class ModelOptions:
     """Reference quirk: one-compartment initial moles for Vhousing + tube only (P(0) ≈ 92 kPa)."""
 
     def __post_init__(self) -> None:
+        self._check_kinds()
         if self.compartments not in (1, 2):
             raise EtidError(f"model option compartments={self.compartments!r}: expected 1 or 2")
         if self.split not in (SPLIT_HOUSING, SPLIT_SUPPLY_LINE):
@@ -149,6 +150,47 @@ class ModelOptions:
             raise EtidError(
                 f"model option transition_table={self.transition_table!r}: expected "
                 f"{TABLE_REFERENCE} or {TABLE_INDEPENDENT}"
+            )
+
+    def _check_kinds(self) -> None:
+        """Each option of the kind its default has: a flag is ``true``/``false``, a count an
+        integer, a number finite (never a flag), a choice text. ``compartments = true`` or
+        ``payout_ratio = "2"`` is an error, not 1 or 2."""
+        for f in fields(self):
+            v = getattr(self, f.name)
+            d = f.default
+            if isinstance(d, bool):
+                ok, want = isinstance(v, bool | np.bool_), "true or false"
+            elif isinstance(d, int):
+                ok, want = isinstance(v, int | np.integer) and not isinstance(v, bool), "an integer"
+            elif isinstance(d, float):
+                ok = isinstance(v, int | float | np.number) and not isinstance(v, bool | np.bool_)
+                ok, want = ok and bool(np.isfinite(v)), "a finite number"
+            elif isinstance(d, str):
+                ok, want = isinstance(v, str), "text"
+            elif isinstance(d, tuple):
+                ok = isinstance(v, tuple | list) and all(
+                    isinstance(x, int | float | np.number) and not isinstance(x, bool) for x in v
+                )
+                ok, want = ok and len(v) == len(d), f"{len(d)} numbers"
+            else:
+                continue
+            if not ok:
+                raise EtidError(f"model option {f.name}={v!r}: expected {want}")
+        for name in ("L0_m", "slack_threshold_m", "inner_mass_extra_m", "inner_mass_min_kg"):
+            if getattr(self, name) < 0:
+                raise EtidError(f"model option {name}={getattr(self, name)!r}: expected ≥ 0")
+        for name in ("payout_ratio", "slack_mass_coeff", "end_stop_exponent"):
+            if getattr(self, name) <= 0:
+                raise EtidError(f"model option {name}={getattr(self, name)!r}: expected > 0")
+        if min(self.taut_mass_coeffs) <= 0:
+            raise EtidError(
+                f"model option taut_mass_coeffs={self.taut_mass_coeffs!r}: expected both > 0"
+            )
+        if not 0 <= self.threshold_lock_fraction < 1:
+            raise EtidError(
+                f"model option threshold_lock_fraction={self.threshold_lock_fraction!r}: "
+                "expected 0 ≤ fraction < 1"
             )
 
     def replace(self, **changes: Any) -> ModelOptions:

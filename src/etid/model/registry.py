@@ -1,9 +1,19 @@
 """The parameter registry: every parameter of the seed's Table 1 and of the model, once.
 
 Each :class:`Parameter` carries its name, symbol, unit, role (known / free / nuisance), default,
-bounds (Table 1's ranges for the free ones; ``wide`` bounds motivated by the physics), scale,
-description, source and the author's key in his parameter files. The model declares its
-parameters here; a fit configuration decides which are free (like lmfit's ``vary``).
+physical domain, bounds (Table 1's ranges for the free ones; ``wide`` bounds motivated by the
+physics), scale, description, source and the author's key in his parameter files. The model
+declares its parameters here; a fit configuration decides which are free (like lmfit's
+``vary``).
+
+The **domain** is what a value can physically be (a radius > 0, a fraction in (0, 1), an
+absolute pressure between 0.5 and 10 bar ...), wide enough for every parameter set the author
+wrote and narrow enough that the exact simulator stays finite at its default step. Every reader
+(parameter files, rig files, saved fits, the command line) refuses a value outside it with
+:func:`check_value`; the bounds of a fit lie inside it.
+
+The registry sits below both the data and the model layers: it describes parameters and
+imports nothing of etid but the errors and constants.
 
 >>> from etid.model.registry import REGISTRY
 >>> REGISTRY["Psource"].unit
@@ -14,6 +24,10 @@ parameters here; a fit configuration decides which are free (like lmfit's ``vary
 
 from __future__ import annotations
 
+import difflib
+import math
+import numbers
+import re
 from collections import namedtuple
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
@@ -25,6 +39,72 @@ from etid.errors import EtidError
 
 BOUNDS_TABLE = "table"
 BOUNDS_WIDE = "wide"
+
+
+def _num(x: float) -> str:
+    """A limit as a short number: 0.01, 1e6, 1.2e5."""
+    text = f"{x:.6g}"
+    return re.sub(
+        r"e([+-])0*(\d)", lambda m: "e" + ("-" if m.group(1) == "-" else "") + m.group(2), text
+    )
+
+
+@dataclass(frozen=True)
+class Domain:
+    """The values a parameter can physically take: an interval, each end open or closed.
+
+    >>> Domain(0.0, math.inf, lower_open=True).describe("Rsource", "Pa·s/m³")
+    'Rsource > 0 Pa·s/m³'
+    >>> 0.5 in Domain(0.0, 1.0, True, True)
+    True
+    """
+
+    lower: float = -math.inf
+    upper: float = math.inf
+    lower_open: bool = False
+    upper_open: bool = False
+
+    def __contains__(self, value: object) -> bool:
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            return False
+        v = float(value)
+        if not math.isfinite(v):
+            return False
+        above = v > self.lower if self.lower_open else v >= self.lower
+        below = v < self.upper if self.upper_open else v <= self.upper
+        return above and below
+
+    def describe(self, name: str = "x", unit: str = "") -> str:
+        """The domain as an inequality: ``0 < ET_Res_ratio < 1``, ``Kdrag ≥ 0 N·s/m``."""
+        lo = "<" if self.lower_open else "≤"
+        hi = "<" if self.upper_open else "≤"
+        unit = f" {unit}" if unit and unit != "1" else ""
+        if math.isfinite(self.lower) and math.isfinite(self.upper):
+            return f"{_num(self.lower)} {lo} {name} {hi} {_num(self.upper)}{unit}"
+        if math.isfinite(self.lower):
+            return f"{name} {'>' if self.lower_open else '≥'} {_num(self.lower)}{unit}"
+        if math.isfinite(self.upper):
+            return f"{name} {hi} {_num(self.upper)}{unit}"
+        return f"{name} a finite number{unit}"
+
+
+def positive(upper: float = math.inf) -> Domain:
+    """``0 < x ≤ upper``."""
+    return Domain(0.0, upper, lower_open=True)
+
+
+def nonnegative(upper: float = math.inf) -> Domain:
+    """``0 ≤ x ≤ upper``."""
+    return Domain(0.0, upper)
+
+
+def between(lower: float, upper: float) -> Domain:
+    """``lower ≤ x ≤ upper``."""
+    return Domain(lower, upper)
+
+
+ABS_PRESSURE = between(5.0e4, 1.0e6)
+"""An absolute pressure of the rig: 0.5 to 10 bar (a source, a threshold)."""
 
 
 @dataclass(frozen=True)
@@ -53,6 +133,8 @@ class Parameter:
     """Key in the author's parameter files, when it differs from ``name``."""
     in_model: bool = True
     """False for sensor (nuisance) parameters that the simulators never see."""
+    domain: Domain = Domain()
+    """What the value can physically be (every reader refuses values outside it)."""
 
     def __post_init__(self) -> None:
         if self.role not in ROLES:
@@ -90,8 +172,11 @@ _PARAMETERS: tuple[Parameter, ...] = (
         0.0125,
         "everting tube radius (R(L) = R₀ unless a profile is set)",
         "tube design; " + T1,
+        domain=between(1e-3, 1.0),
     ),
-    _p("rReel", "r", "m", ROLE_KNOWN, 0.0109, "reel radius", "CAD model"),
+    _p(
+        "rReel", "r", "m", ROLE_KNOWN, 0.0109, "reel radius", "CAD model", domain=between(1e-3, 1.0)
+    ),
     _p(
         "J",
         "J",
@@ -102,6 +187,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         "used in the author's final sets; Table 1: 5.1e-4)",
         "design and testing (Lewis 2024)",
         wide_bounds=(1e-5, 2e-3),
+        domain=between(1e-8, 1.0),
     ),
     _p(
         "Vhousing",
@@ -113,6 +199,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         "CAD model; Table 1: 1.256e-3",
         wide_bounds=(2e-4, 5e-3),
         author_key="Vhousing_m3",
+        domain=between(1e-5, 1.0),
     ),
     _p(
         "et_MPM",
@@ -123,6 +210,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         "tubing mass per metre (Table 1's 0.1 kg "
         "is a typo: 2-mil LDPE of 1.5 in flat width ≈ 3.5 g/m)",
         "measured",
+        domain=between(1e-5, 1.0),
     ),
     _p(
         "Patm",
@@ -133,8 +221,18 @@ _PARAMETERS: tuple[Parameter, ...] = (
         "atmospheric pressure assumed by the model (the lab's was not recorded)",
         T1,
         author_key="Patmosphere",
+        domain=between(3.0e4, 1.2e5),
     ),
-    _p("RT", "RT", "J/mol", ROLE_KNOWN, 2456.0, "gas constant × temperature (295.4 K)", T1),
+    _p(
+        "RT",
+        "RT",
+        "J/mol",
+        ROLE_KNOWN,
+        2456.0,
+        "gas constant × temperature (295.4 K)",
+        T1,
+        domain=between(500.0, 1.0e4),
+    ),
     _p(
         "moles_per_m3",
         "ρ_n",
@@ -143,6 +241,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         1.0 / 0.02241,
         "converts source flow (m³/s) to molar flow (eq. 15); the author's 1/0.02241",
         "unitConv.txt",
+        domain=between(1.0, 1000.0),
     ),
     _p(
         "alpha_stop",
@@ -153,6 +252,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         "stop decay rate of L̇ while STUCK (eq. 12; time constant 0.05 s)",
         "reference code (golden trajectories)",
         wide_bounds=(2.0, 200.0),
+        domain=positive(1000.0),
     ),
     _p(
         "Vsupply_fraction",
@@ -162,6 +262,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         0.1,
         "supply-line volume as a fraction of Vhousing (split supply_line)",
         "reference code",
+        domain=between(0.01, 1.0),
     ),
     _p(
         "ET_Res_per_m",
@@ -172,6 +273,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         "tube flow resistance per metre "
         "of everted length in R_T(L) (seed §6.2; no effect in the reference split)",
         "reference-fits",
+        domain=nonnegative(1e12),
     ),
     _p(
         "F_halt0",
@@ -181,6 +283,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         18.0,
         "force-switching stop threshold at L = 0 (eq. 20)",
         "reference code",
+        domain=nonnegative(1e4),
     ),
     _p(
         "F_break0",
@@ -190,6 +293,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         26.0,
         "force-switching break-away threshold at L = 0 (eq. 20)",
         "reference code",
+        domain=nonnegative(1e4),
     ),
     _p(
         "dF1dL",
@@ -199,6 +303,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         3.6364,
         "force thresholds converge by ½·dF1dL·L each (eq. 20)",
         "reference-fits",
+        domain=nonnegative(1e5),
     ),
     # ---- free: Table 1 ----------------------------------------------------------------------
     _p(
@@ -212,6 +317,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         "tube design & fitting; " + T1,
         bounds=(0.5, 0.8),
         wide_bounds=(0.3, 1.6),
+        domain=between(1e-3, 100.0),
     ),
     _p(
         "Tau_coulomb",
@@ -225,6 +331,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         bounds=(0.5e-3, 20e-3),
         wide_bounds=(0.0, 0.08),
         typical=5e-3,
+        domain=nonnegative(10.0),
     ),
     _p(
         "ET_Res_ratio",
@@ -236,6 +343,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         T1,
         bounds=(0.3, 0.6),
         wide_bounds=(0.02, 0.98),
+        domain=between(0.01, 0.99),
     ),
     _p(
         "K2drag",
@@ -247,6 +355,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         T1,
         bounds=(0.16, 4.0),
         wide_bounds=(0.0, 50.0),
+        domain=between(-1e4, 1e4),
     ),
     _p(
         "Kdrag",
@@ -258,6 +367,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         T1,
         bounds=(0.15, 6.0),
         wide_bounds=(0.0, 100.0),
+        domain=nonnegative(1e4),
     ),
     _p(
         "PBA_static",
@@ -271,6 +381,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         wide_bounds=(95000.0, 150000.0),
         typical=1e4,
         offset=101320.0,
+        domain=ABS_PRESSURE,
     ),
     _p(
         "PHalt_dyn",
@@ -284,6 +395,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         wide_bounds=(61000.0, 150000.0),
         typical=1e4,
         offset=101320.0,
+        domain=ABS_PRESSURE,
     ),
     _p(
         "Psource",
@@ -298,6 +410,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         typical=1e4,
         offset=101320.0,
         author_key="Psource_SIu",
+        domain=ABS_PRESSURE,
     ),
     _p(
         "Rsource",
@@ -311,6 +424,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         wide_bounds=(5.0e6, 1.0e9),
         scale="log",
         author_key="Rsource_SIu",
+        domain=between(1e6, 1e12),
     ),
     _p(
         "threshold_taper",
@@ -324,6 +438,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         wide_bounds=(0.0, 20000.0),
         typical=1e3,
         author_key="Threshold Taper",
+        domain=nonnegative(1e6),
     ),
     # ---- nuisance: sensors, per trial -------------------------------------------------------
     _p(
@@ -337,6 +452,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         bounds=(0.03, 3.0),
         scale="log",
         in_model=False,
+        domain=positive(1000.0),
     ),
     _p(
         "P_offset",
@@ -349,6 +465,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         bounds=(-4000.0, 4000.0),
         typical=1e3,
         in_model=False,
+        domain=between(-1e5, 1e5),
     ),
     _p(
         "L_offset",
@@ -361,6 +478,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         bounds=(-0.12, 0.05),
         typical=0.01,
         in_model=False,
+        domain=between(-10.0, 10.0),
     ),
     _p(
         "t_start",
@@ -373,6 +491,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         bounds=(-0.5, 0.0),
         typical=0.1,
         in_model=False,
+        domain=between(-600.0, 600.0),
     ),
     *(
         _p(
@@ -386,6 +505,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
             bounds=(0.0, 0.3),
             typical=0.05,
             in_model=False,
+            domain=nonnegative(10.0),
         )
         for signal in ("pressure", "flow")
         for kind, sym, what in (
@@ -420,6 +540,11 @@ class Registry(Mapping[str, Parameter]):
     def __contains__(self, name: object) -> bool:
         return name in self._by_name
 
+    @property
+    def author_keys(self) -> list[str]:
+        """The author's names of parameters that he spells differently (``Psource_SIu``)."""
+        return list(self._by_author)
+
     def canonical(self, key: str) -> str | None:
         """etid name for an etid or author key (``Psource_SIu`` → ``Psource``), else None."""
         if key in self._by_name:
@@ -452,6 +577,7 @@ class Registry(Mapping[str, Parameter]):
                     upper=hi,
                     wide_lower=wlo,
                     wide_upper=whi,
+                    domain=p.domain.describe(p.name, p.unit),
                     description=p.description,
                     source=p.source,
                     author_key=p.author_key or p.name,
@@ -472,15 +598,72 @@ NUISANCE_NAMES: tuple[str, ...] = tuple(REGISTRY.names(ROLE_NUISANCE))
 FREE_NAMES: tuple[str, ...] = tuple(REGISTRY.names(ROLE_FREE))
 
 
-def check_value(name: str, value: float, *, where: str = "") -> float:
-    """Validate one value: a finite number for a registered parameter."""
+def _as_number(value: object) -> float | None:
+    """A real number (or numeric text) as float; None for booleans, other text and objects."""
+    if isinstance(value, bool | np.bool_):
+        return None
+    if isinstance(value, numbers.Real):
+        return float(value)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return None
+    return None
+
+
+def check_value(name: str, value: object, *, where: str = "") -> float:
+    """Validate one value of a registered parameter: a real number or numeric text (a boolean
+    is not a number), finite, inside the parameter's physical :class:`Domain`. ``where``
+    prefixes the one-line error (``"my.toml: "``).
+
+    >>> check_value("Rsource", 1.0e8)
+    100000000.0
+    >>> check_value("Kdrag", -1.0)
+    Traceback (most recent call last):
+    ...
+    etid.errors.EtidError: parameter 'Kdrag' = -1.0: outside its domain 0 ≤ Kdrag ≤ 10000 N·s/m
+    """
     p = REGISTRY[name]
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
+    v = _as_number(value)
+    if v is None:
         raise EtidError(
-            f"{where}parameter {name!r} = {value!r}: expected a number in {p.unit}"
-        ) from None
-    if not np.isfinite(v):
-        raise EtidError(f"{where}parameter {name!r} = {value!r}: expected a finite number")
+            f"{where}parameter {name!r} = {value!r}: expected a number in {p.unit} "
+            f"({p.domain.describe(name, p.unit)})"
+        )
+    if not math.isfinite(v):
+        raise EtidError(
+            f"{where}parameter {name!r} = {value!r}: expected a finite number "
+            f"({p.domain.describe(name, p.unit)})"
+        )
+    if v not in p.domain:
+        raise EtidError(
+            f"{where}parameter {name!r} = {value!r}: outside its domain "
+            f"{p.domain.describe(name, p.unit)}"
+        )
     return v
+
+
+def check_consistent(values: Mapping[str, float], *, where: str = "") -> None:
+    """Checks that involve several parameters (``values``: every model parameter).
+
+    The drag coefficient ``Kdrag + K2drag·L`` (eq. 16) must stay ≥ 0 up to the end stop: the
+    author's sets use K2drag < 0 (2comp/set7, set8), never a negative drag.
+    """
+    k1, k2, lmax = values["Kdrag"], values["K2drag"], values["Lmax"]
+    if k1 + min(k2, 0.0) * lmax < 0:
+        raise EtidError(
+            f"{where}Kdrag + K2drag·Lmax = {k1:g} + ({k2:g})·{lmax:g} = {k1 + k2 * lmax:.4g} "
+            "N·s/m: expected a drag coefficient ≥ 0 up to the end stop (eq. 16)"
+        )
+
+
+def suggest(key: str, candidates: Iterator[str] | list[str] | None = None) -> str:
+    """`` (did you mean 'ET_radius'?)`` for a misspelt parameter name, else ``""``."""
+    names = list(candidates) if candidates is not None else [*REGISTRY, *REGISTRY.author_keys]
+    close = difflib.get_close_matches(key, names, n=1, cutoff=0.6)
+    if not close:
+        lowered = {n.casefold(): n for n in names}
+        hit = difflib.get_close_matches(key.casefold(), list(lowered), n=1, cutoff=0.6)
+        close = [lowered[hit[0]]] if hit else []
+    return f" (did you mean {close[0]!r}?)" if close else ""

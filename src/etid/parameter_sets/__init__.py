@@ -24,10 +24,11 @@ from typing import Any
 import numpy as np
 import tomli_w
 
+from etid._io import read_text
 from etid.constants import PRESET_EVTMOD, SPLIT_HOUSING, SPLIT_SUPPLY_LINE
 from etid.errors import EtidError
 from etid.model.options import ModelOptions, preset
-from etid.model.registry import MODEL_NAMES, REGISTRY, check_value
+from etid.model.registry import MODEL_NAMES, REGISTRY, check_consistent, check_value, suggest
 
 BUILTIN_DIR = Path(__file__).parent
 BUILTIN = ("baseline", "modified", "demo")
@@ -77,16 +78,32 @@ class ParameterSet:
 
     def __post_init__(self) -> None:
         where = f"parameter set {self.name!r}: "
+        if not isinstance(self.values, Mapping):
+            raise EtidError(f"{where}values = {self.values!r}: expected name = value pairs")
         clean = {}
         for k, v in self.values.items():
             if k not in REGISTRY:
                 raise EtidError(
-                    f"{where}unknown parameter {k!r}: expected one of " + ", ".join(REGISTRY)
+                    f"{where}unknown parameter {k!r}{suggest(str(k), list(REGISTRY))}: "
+                    "expected one of " + ", ".join(REGISTRY)
                 )
             clean[k] = check_value(k, v, where=where)
         object.__setattr__(self, "values", dict(clean))
+        if not isinstance(self.structure, Mapping):
+            raise EtidError(
+                f"{where}model = {self.structure!r}: expected a table of model options "
+                "(e.g. compartments = 2)"
+            )
+        if not isinstance(self.extras, Mapping):
+            raise EtidError(f"{where}extras = {self.extras!r}: expected a table")
         object.__setattr__(self, "structure", dict(self.structure))
         object.__setattr__(self, "extras", dict(self.extras))
+        if self.structure:
+            try:
+                ModelOptions().replace(**self.structure)  # option names, kinds and values
+            except EtidError as exc:
+                raise EtidError(f"{where}{exc}") from None
+        check_consistent({n: self[n] for n in MODEL_NAMES}, where=where)
 
     def __getitem__(self, name: str) -> float:
         if name in self.values:
@@ -179,7 +196,7 @@ def from_author_dict(d: Mapping[str, Any], name: str, source: str) -> ParameterS
             opt = _STRUCTURE_KEYS[key]
             if opt == "compartments":
                 try:
-                    n = float(v)
+                    n = math.nan if isinstance(v, bool) else float(v)
                 except (TypeError, ValueError):
                     n = math.nan
                 if n not in (1.0, 2.0):
@@ -198,8 +215,8 @@ def from_author_dict(d: Mapping[str, Any], name: str, source: str) -> ParameterS
         canon = REGISTRY.canonical(key)
         if canon is None:
             raise EtidError(
-                f"{source}: unknown parameter {key!r}: expected an etid or author "
-                "parameter name (see `etid params`)"
+                f"{source}: unknown parameter {key!r}{suggest(str(key))}: expected an etid or "
+                "author parameter name (see `etid params`)"
             )
         values[canon] = check_value(canon, v, where=f"{source}: ")
     if "radius_profile" in structure:
@@ -207,30 +224,58 @@ def from_author_dict(d: Mapping[str, Any], name: str, source: str) -> ParameterS
     return ParameterSet(values, name=name, source=source, structure=structure, extras=extras)
 
 
+_ETID_KEYS = ("name", "source", "parameters", "model", "extras")
+"""The keys of etid's parameter files (TOML tables or JSON objects)."""
+
+
 def _from_etid_dict(d: Mapping[str, Any], name: str, source: str) -> ParameterSet:
+    where = f"{source}: "
+    for key in d:
+        if key not in _ETID_KEYS:
+            raise EtidError(
+                f"{where}unknown key {key!r}{suggest(str(key), list(_ETID_KEYS))}: expected "
+                "name, source, [parameters] (name = value, SI units), [model], [extras]"
+            )
     params = d.get("parameters")
     if not isinstance(params, Mapping):
-        raise EtidError(f"{source}: expected a [parameters] table of name = value")
-    structure = dict(d.get("model", {}))
-    if structure:
-        ModelOptions().replace(**structure)  # validate names and values
+        raise EtidError(f"{where}expected a [parameters] table of name = value")
+    values = {}
+    for key, v in params.items():
+        if key not in REGISTRY:
+            raise EtidError(
+                f"{where}unknown parameter {key!r}{suggest(str(key), list(REGISTRY))}: expected "
+                "an etid parameter name (see `etid params`)"
+            )
+        values[key] = check_value(key, v, where=where)
+    structure = d.get("model", {})
+    if not isinstance(structure, Mapping):
+        raise EtidError(
+            f"{where}model = {structure!r}: expected a [model] table of options "
+            '(e.g. compartments = 2, split = "supply_line")'
+        )
+    try:
+        ModelOptions().replace(**structure)  # option names, kinds and values
+    except EtidError as exc:
+        raise EtidError(f"{where}[model] {exc}") from None
+    extras = d.get("extras", {})
+    if not isinstance(extras, Mapping):
+        raise EtidError(f"{where}extras = {extras!r}: expected an [extras] table")
+    for key in ("name", "source"):
+        if key in d and not isinstance(d[key], str):
+            raise EtidError(f"{where}{key} = {d[key]!r}: expected text")
     return ParameterSet(
-        dict(params),
+        values,
         name=str(d.get("name", name)),
         source=str(d.get("source", source)),
-        structure=structure,
-        extras=dict(d.get("extras", {})),
+        structure=dict(structure),
+        extras=dict(extras),
     )
 
 
 def read_parameter_file(path: str | Path) -> ParameterSet:
     """Read a set from etid TOML/JSON, the author's JSON or his text format."""
     path = Path(path)
-    if not path.is_file():
-        raise EtidError(
-            f"{path}: parameter file not found (expected .toml, .json or the author's .txt)"
-        )
-    text = path.read_text()
+    text = read_text(path, "a parameter file (.toml, .json or the author's .txt)")
     name = path.stem
     if path.suffix == ".toml":
         try:
@@ -245,6 +290,11 @@ def read_parameter_file(path: str | Path) -> ParameterSet:
             raise EtidError(f"{path}: not valid JSON ({exc})") from None
         if not isinstance(d, dict):
             raise EtidError(f"{path}: expected a JSON object of parameters")
+        if isinstance(d.get("schema"), str):
+            raise EtidError(
+                f"{path}: a saved etid result (schema {d['schema']!r}), not a parameter set "
+                "(for a saved fit use --fit FILE)"
+            )
         if "parameters" in d:
             return _from_etid_dict(d, name, str(path))
         return from_author_dict(d, name, str(path))
