@@ -1,6 +1,16 @@
 """The ``etid`` command line: a thin layer over the Python API.
 
-Every error in the user's input ends the command with one line on stderr and exit status 2.
+Conventions (:mod:`etid.cli_common`, which every package's subcommand uses): results on
+stdout (``--json`` on every command that reports something), progress and warnings on stderr
+through :mod:`logging` (``--quiet``, ``--verbose``), one flag for one meaning.
+
+Exit codes: 0 ok; 1 a batch item failed (the others were done) or an unexpected error;
+2 bad input (one line naming the file, column, option or parameter and what was expected;
+also a full disk or an unreadable folder); 130 interrupted (Ctrl-C).
+
+Adding a subcommand: write ``add_parser(subparsers)`` in your package (see
+:mod:`etid.cli_common` for the pattern and the option helpers) and add one call to it in
+:func:`build_parser`.
 """
 
 from __future__ import annotations
@@ -11,12 +21,40 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
-
 from etid._io import check_writable
+from etid.cli_common import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    HelpFormatter,
+    Parser,
+    add_batch,
+    add_command,
+    add_data_dir,
+    add_fits_dir,
+    add_json,
+    add_out,
+    add_out_dir,
+    add_params,
+    add_trial_source,
+    add_verbosity,
+    configure_logging,
+    emit,
+    env_flag,
+    format_table,
+    log,
+    name_value,
+    nonnegative_int,
+    positive_float,
+    positive_int,
+    print_table,
+    progress_enabled,
+    require_dask,
+)
 from etid.constants import (
     DEMO_TRIAL,
+    ENV_FAST,
     FLOW,
     L_REEL,
     M3_S_PER_LPM,
@@ -29,30 +67,40 @@ from etid.constants import (
 )
 from etid.errors import EtidError
 
+FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
 
-def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--data-dir",
-        help="folder with the lab's recordings (default: $ETID_DATA_DIR or ../shared/data/evtmod)",
+
+# ---- helpers --------------------------------------------------------------------------------
+def _trial(args: argparse.Namespace):
+    from etid.trials import trial_from
+
+    return trial_from(
+        getattr(args, "trial", None),
+        getattr(args, "data", None),
+        getattr(args, "rig", None),
+        getattr(args, "data_dir", None),
     )
 
 
-def _trial_source(p: argparse.ArgumentParser, required: bool = False) -> None:
-    g = p.add_mutually_exclusive_group(required=required)
-    g.add_argument("--trial", help=f"trial id or alias (etid trials), or '{DEMO_TRIAL}'")
-    g.add_argument("--data", help="a recording in the lab's CSV format (with --rig)")
-    p.add_argument("--rig", help="rig description (.toml/.json) with the known parameters")
+def _with_overrides(params, args: argparse.Namespace):
+    """A parameter set with the ``--param NAME=VALUE`` values over it (domains checked)."""
+    from etid.model.registry import REGISTRY, check_value, suggest
+
+    over = {}
+    for name, value in getattr(args, "param", None) or []:
+        if name not in REGISTRY:
+            raise EtidError(
+                f"--param {name}={value:g}: unknown parameter{suggest(name, list(REGISTRY))} "
+                "(expected a name of `etid params`)"
+            )
+        over[name] = check_value(name, value, where="--param: ")
+    return params.with_values(**over) if over else params
 
 
-def _load_trial(args: argparse.Namespace):
-    from etid.data import read_recording
-    from etid.trials import load_trial
+def _parameter_set(name: str, args: argparse.Namespace):
+    from etid.parameter_sets import parameter_set
 
-    if getattr(args, "data", None):
-        return read_recording(args.data, rig=args.rig)
-    if getattr(args, "trial", None):
-        return load_trial(args.trial, args.data_dir)
-    return None
+    return _with_overrides(parameter_set(name, args.data_dir), args)
 
 
 def _default_set(trial, args: argparse.Namespace, compartments: int | None = None):
@@ -60,12 +108,12 @@ def _default_set(trial, args: argparse.Namespace, compartments: int | None = Non
     from etid.parameter_sets import parameter_set
 
     if trial.id == DEMO_TRIAL:
-        return parameter_set("demo")
+        return _with_overrides(parameter_set("demo"), args)
     ref = trial.info.reference_set
     if ref is None:
-        raise EtidError(f"trial {trial.id} has no hand-tuned set: pass --params FILE")
+        raise EtidError(f"trial {trial.id} has no hand-tuned set: pass --params NAME|FILE")
     group = "1comp" if compartments == 1 else "2comp"
-    return parameter_set(f"{group}/set{ref}", args.data_dir)
+    return _with_overrides(parameter_set(f"{group}/set{ref}", args.data_dir), args)
 
 
 def _nuisance_for(trial, params):
@@ -77,60 +125,6 @@ def _nuisance_for(trial, params):
     return author_nuisance(campaign, params["Patm"])
 
 
-# ---- commands ------------------------------------------------------------------------------
-def cmd_trials(args: argparse.Namespace) -> int:
-    from etid.data import trials_table
-
-    df = trials_table()
-    with pd.option_context(
-        "display.max_rows", None, "display.width", 200, "display.max_colwidth", 60
-    ):
-        print(df.drop(columns=[c for c in ("file",) if c in df.columns]).to_string(index=False))
-    print(
-        f"\nalso built in: {DEMO_TRIAL} (synthetic trial from the 'demo' parameter set, "
-        "runs without the lab data)"
-    )
-    return 0
-
-
-def cmd_check(args: argparse.Namespace) -> int:
-    from etid.data import check_recording
-
-    print(check_recording(args.file, rig=args.rig))
-    return 0
-
-
-def cmd_params(args: argparse.Namespace) -> int:
-    from etid.model.registry import REGISTRY
-
-    if args.set:
-        from etid.parameter_sets import parameter_set
-
-        ps = parameter_set(args.set, args.data_dir)
-        print(f"# {ps.name}: {ps.source}")
-        if ps.structure:
-            print("# model: " + ", ".join(f"{k}={v}" for k, v in ps.structure.items()))
-        for n in REGISTRY:
-            mark = "" if n in ps else "   (registry default)"
-            print(f"{n:18s} {ps[n]:<14.6g} {REGISTRY[n].unit}{mark}")
-        return 0
-    df = REGISTRY.table()
-    cols = ["name", "symbol", "unit", "role", "default", "lower", "upper", "description"]
-    with pd.option_context(
-        "display.max_rows", None, "display.width", 220, "display.max_colwidth", 70
-    ):
-        print(df[cols].to_string(index=False))
-    return 0
-
-
-def _simulate_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--preset", choices=PRESETS, default="evtmod")
-    p.add_argument("--model", choices=("one", "two"), help="compartments (default: the set's)")
-    p.add_argument("--split", choices=(SPLIT_HOUSING, SPLIT_SUPPLY_LINE))
-    p.add_argument("--t-end", type=float, default=None, help="s (default 8, or the data's end)")
-    p.add_argument("--dt", type=float, default=2.5e-4, help="integration step, s")
-
-
 def _options(params, args: argparse.Namespace):
     over = {}
     if args.model:
@@ -140,34 +134,271 @@ def _options(params, args: argparse.Namespace):
     return params.options(args.preset, **over)
 
 
+def _figure_target(out: str | None, default: Path) -> tuple[Path, tuple[str, ...]]:
+    """(file stem, formats) of a figure: ``--out fig.png`` one format, no suffix PNG and SVG."""
+    if not out:
+        return default, ("png", "svg")
+    p = Path(out)
+    if p.suffix.lower() in FIGURE_SUFFIXES:
+        return p.with_suffix(""), (p.suffix.lower().lstrip("."),)
+    if p.suffix:
+        raise EtidError(
+            f"--out {out}: unsupported figure type {p.suffix!r} (expected "
+            + ", ".join(FIGURE_SUFFIXES)
+            + ", or no suffix for PNG and SVG)"
+        )
+    return p, ("png", "svg")
+
+
+def _fit_trial_for(fit, args: argparse.Namespace):
+    """The trial a saved fit was made from: the one named by --trial/--data, else its id; the
+    data must be there and unchanged."""
+    from etid.trials import load_trial
+
+    trial = _trial(args)
+    if trial is None:
+        if fit.trial_id.startswith("user-"):
+            raise EtidError(
+                f"--fit {args.fit}: fitted to a user's recording ({fit.trial_id}): expected "
+                "--data FILE, the recording it was fitted to"
+            )
+        try:
+            trial = load_trial(fit.trial_id, args.data_dir)
+        except EtidError as exc:
+            raise EtidError(
+                f"--fit {args.fit}: the recording of trial {fit.trial_id} is needed (the "
+                f"sensors are read at its sample times): {exc}"
+            ) from None
+    if trial.sha256 != fit.data_sha256:
+        raise EtidError(
+            f"--fit {args.fit}: fitted to other data (sha256 {fit.data_sha256[:12]}…) than "
+            f"{trial.path or trial.id} ({trial.sha256[:12]}…): expected the recording it was "
+            "fitted to"
+        )
+    return trial
+
+
+# ---- commands --------------------------------------------------------------------------------
+def cmd_trials(args: argparse.Namespace) -> int:
+    from etid import paths
+    from etid.data import trials_table
+
+    df = trials_table()
+    base = paths.data_dir(args.data_dir, required=False)
+    df["found"] = [bool(f) and (base / f).is_file() for f in df["file"]]
+    df["flow_gain_prior"] = [f"{lo:g}–{hi:g}" for lo, hi in df["flow_gain_prior"]]
+    df = df.drop(columns=["file"])
+    df = df[[c for c in df.columns if c != "aliases"] + ["aliases"]]
+    df = df.astype(object).where(df.notna(), None)
+    if args.json:
+        emit(args, data=[*df.to_dict("records"), {"id": DEMO_TRIAL, "kind": "synthetic"}])
+        return EXIT_OK
+    table = df.rename(columns={"flow_gain_prior": "gain_prior", "reference_set": "set"})
+    print(
+        format_table(
+            table, shrink=["aliases"], optional=["aliases", "gain_prior", "found", "trial", "hash"]
+        )
+    )
+    print(
+        f"\nalso built in: {DEMO_TRIAL} (synthetic trial from the 'demo' parameter set, runs "
+        "without the lab data)\nfound: the recording is in the data folder"
+    )
+    return EXIT_OK
+
+
+def _check_one(path: Path, args: argparse.Namespace) -> dict:
+    """Validate one input file of any kind: a recording, a rig, a parameter file, a fit."""
+    import json
+    import tomllib
+
+    from etid._io import read_text
+    from etid.data import check_recording, load_rig, read_recording
+
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        trial = read_recording(path, rig=args.rig, data_dir=args.data_dir)
+        return {
+            "file": str(path),
+            "kind": "recording",
+            "trial": trial.id,
+            "sha256": trial.sha256,
+            "samples": trial.n_samples,
+            "t_end_s": trial.t_end_s,
+            "rig": trial.rig,
+            "warnings": list(trial.warnings),
+            "text": check_recording(path, rig=args.rig, data_dir=args.data_dir)
+            if not args.json
+            else "",
+        }
+    text = read_text(path, "a recording (.csv), rig, parameter file or saved fit")
+    doc = None
+    if suffix == ".json":
+        try:
+            doc = json.loads(text)
+        except json.JSONDecodeError:
+            doc = None
+    elif suffix == ".toml":
+        try:
+            doc = tomllib.loads(text)
+        except tomllib.TOMLDecodeError:
+            doc = None
+    if isinstance(doc, dict) and isinstance(doc.get("schema"), str):
+        from etid.fitting.result import FitResult
+
+        res = FitResult.load(path)
+        return {
+            "file": str(path),
+            "kind": "saved fit",
+            "trial": res.trial_id,
+            "warnings": [],
+            "text": f"{path}: a saved fit of {res.trial_id}, checksum and values valid\n"
+            + res.summary(),
+        }
+    if isinstance(doc, dict) and "known" in doc:
+        return _rig_record(path, load_rig(path))
+    from etid.parameter_sets import read_parameter_file
+
+    ps = read_parameter_file(path)
+    lines = [f"{path}: a parameter set of {len(ps.values)} values ({ps.name})"]
+    lines += [f"  {k:18s} {v:.6g}" for k, v in ps.values.items()]
+    return {
+        "file": str(path),
+        "kind": "parameter set",
+        "parameters": dict(ps.values),
+        "model": dict(ps.structure),
+        "warnings": [],
+        "text": "\n".join(lines),
+    }
+
+
+def _rig_record(path: Path | str, known: dict[str, float]) -> dict:
+    from etid.model.registry import REGISTRY
+
+    lines = [f"{path}: a rig with {len(known)} known parameters"]
+    lines += [f"  {k:18s} {v:<12.6g} {REGISTRY[k].unit}" for k, v in known.items()]
+    return {"file": str(path), "kind": "rig", "known": known, "text": "\n".join(lines)}
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from etid.data import load_rig
+
+    files = [Path(f) for f in args.files]
+    if not files and not args.rig:
+        raise EtidError(
+            "check needs FILE ... (recordings, rigs, parameter files, saved fits) or --rig FILE"
+        )
+    results, failed = [], 0
+    if not files:  # the rig alone
+        results.append(_rig_record(args.rig, load_rig(args.rig)))
+    for path in files:
+        try:
+            results.append(_check_one(path, args))
+        except EtidError as exc:
+            failed += 1
+            print(f"etid: error: {exc}", file=sys.stderr)
+            results.append({"file": str(path), "error": str(exc)})
+    if args.json:
+        emit(args, data=[{k: v for k, v in r.items() if k != "text"} for r in results])
+    else:
+        print("\n\n".join(r["text"] for r in results if "text" in r))
+    return EXIT_BAD_INPUT if failed else EXIT_OK
+
+
+def cmd_params(args: argparse.Namespace) -> int:
+    from etid.model.registry import REGISTRY
+
+    if args.set or args.param or args.out:
+        from etid.parameter_sets import ParameterSet
+
+        ps = _parameter_set(args.set, args) if args.set else _with_overrides(ParameterSet({}), args)
+        if args.out:
+            out = check_writable(args.out)
+            ps.write(out)
+            log.info("wrote %s", out)
+        if args.json:
+            emit(
+                args,
+                data={
+                    "name": ps.name,
+                    "source": ps.source,
+                    "model": dict(ps.structure),
+                    "given": dict(ps.values),
+                    "parameters": ps.complete(),
+                    "units": {n: REGISTRY[n].unit for n in REGISTRY},
+                },
+            )
+            return EXIT_OK
+        print(f"# {ps.name}: {ps.source}")
+        if ps.structure:
+            print("# model: " + ", ".join(f"{k}={v}" for k, v in ps.structure.items()))
+        for n in REGISTRY:
+            mark = "" if n in ps else "   (registry default)"
+            print(f"{n:18s} {ps[n]:<14.6g} {REGISTRY[n].unit}{mark}")
+        return EXIT_OK
+    df = REGISTRY.table()
+    df["domain"] = [REGISTRY[n].domain.interval() for n in df["name"]]
+    cols = ["name", "symbol", "unit", "role", "default", "lower", "upper", "domain", "description"]
+    print_table(args, df[cols], shrink=["description"])
+    return EXIT_OK
+
+
+def _simulate_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", choices=PRESETS, default="evtmod", help="model preset")
+    p.add_argument(
+        "--model", choices=("one", "two"), help="compartments (default: the parameter set's)"
+    )
+    p.add_argument("--split", choices=(SPLIT_HOUSING, SPLIT_SUPPLY_LINE), help="compartment split")
+    p.add_argument(
+        "--t-end",
+        type=positive_float,
+        metavar="S",
+        help="simulated time in s (default: 8, or the data's end)",
+    )
+    p.add_argument("--dt", type=positive_float, default=2.5e-4, metavar="S", help="step, s")
+
+
+def _summary_of(traj, args, out) -> dict:
+    last = traj.iloc[-1]
+    return {
+        "rows": len(traj),
+        "columns": list(traj.columns),
+        "t_end_s": float(traj["t"].iloc[-1]),
+        "dt_s": args.dt,
+        "out": str(out) if out else None,
+        "final": {c: float(last[c]) for c in ("L", "L_dot", "P_sensor") if c in traj},
+        "peak_P_sensor_Pa": float(traj["P_sensor"].max()) if "P_sensor" in traj else None,
+    }
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
+    import numpy as np
+    import pandas as pd
+
     from etid._io import atomic_write_text
     from etid.fitting.result import FitResult
     from etid.model.sensors import data_in_model_units, measured
-    from etid.parameter_sets import parameter_set
     from etid.simulate import simulate
 
-    trial = _load_trial(args)
+    if args.out:
+        check_writable(args.out)
     if args.fit:
+        if args.params or args.param:
+            raise EtidError("--fit and --params/--param name two parameter sets: expected one")
         fit = FitResult.load(args.fit)
+        trial = _fit_trial_for(fit, args)
         params, opts, nu = fit.parameter_set(), fit.options(), fit.nuisance
-        if trial is None:
-            from etid.trials import load_trial
-
-            try:
-                trial = load_trial(fit.trial_id, args.data_dir)
-            except EtidError:
-                trial = None
-    elif args.params:
-        params = parameter_set(args.params, args.data_dir)
-        opts = _options(params, args)
-        nu = _nuisance_for(trial, params)
-    elif trial is not None:
-        params = _default_set(trial, args, 1 if args.model == "one" else None)
-        opts = _options(params, args)
-        nu = _nuisance_for(trial, params)
     else:
-        raise EtidError("simulate needs --params FILE, --trial ID, --data FILE or --fit FILE")
+        trial = _trial(args)
+        if args.params:
+            params = _parameter_set(args.params, args)
+        elif trial is not None:
+            params = _default_set(trial, args, 1 if args.model == "one" else None)
+        else:
+            raise EtidError(
+                "simulate needs --params NAME|FILE, --trial ID, --data FILE or --fit FILE"
+            )
+        opts = _options(params, args)
+        nu = _nuisance_for(trial, params)
     t_end = args.t_end or (min(8.0, trial.t_end_s + 0.01) if trial is not None else 8.0)
     t_end_model = t_end - nu.get("t_start", 0.0)
     traj = simulate(params, t_end=t_end_model, dt=args.dt, options=opts)
@@ -185,11 +416,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             ("data_L", "L"),
         ):
             traj[col] = np.interp(traj["t"], d["t"], d[src], left=np.nan, right=np.nan)
-    if args.fit and trial is not None:
-        # what the sensors would read, at the raw file's own sample times
+    if args.fit:
+        # what the sensors would read, at the recording's own sample times
         t_data = trial.data[T].to_numpy()
-        keep = t_data <= t_end
-        out = pd.DataFrame({"t": t_data[keep]})
+        out = pd.DataFrame({"t": t_data[t_data <= t_end]})
         for c in ("P_meas_psi", "flow_meas_lpm", "L_meas_mm"):
             out[c] = np.interp(out["t"], traj["t_data"], traj[c])
         traj_out = out
@@ -197,48 +427,81 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         traj_out = traj
     if args.out:
         atomic_write_text(args.out, traj_out.to_csv(index=False))
-        print(f"wrote {args.out} ({len(traj_out)} rows)")
-    else:
-        print(traj_out.iloc[:: max(1, len(traj_out) // 20)].to_string(index=False, max_cols=12))
+        log.info("wrote %s (%d rows)", args.out, len(traj_out))
+    if args.json:
+        emit(args, data=_summary_of(traj, args, args.out))
+    elif not args.out:
+        preview = [
+            c
+            for c in (
+                "t",
+                "L",
+                "L_dot",
+                "mode",
+                "P_C1",
+                "P_C2",
+                "P_sensor",
+                "f_source",
+                "F_ever",
+                "F_net",
+                "P_meas_psi",
+                "L_meas_mm",
+            )
+            if c in traj_out
+        ]
+        print(format_table(traj_out.iloc[:: max(1, len(traj_out) // 20)][preview]))
     if args.plot:
-        stem = (
-            Path(args.out).with_suffix("")
-            if args.out
-            else Path(f"etid_{trial.id if trial is not None else params.name}").resolve()
-        )
-        _plot(traj, trial, params, nu, stem, title=params.name)
-    return 0
+        name = trial.id if trial is not None else params.name.replace("/", "_")
+        default = Path(args.out_dir or ".") / f"etid_{name}"
+        stem = Path(args.out).with_suffix("") if args.out else default
+        _plot(traj, trial, params, nu, stem, ("png", "svg"), title=params.name)
+    return EXIT_OK
 
 
-def _plot(traj, trial, params, nu, stem, title=None, extra=()) -> list[Path]:
+def _plot(traj, trial, params, nu, stem, formats, title=None) -> list[Path]:
     from etid.report.figures.six_panel import save_figure, six_panel
 
-    fig, _ = six_panel(traj, trial, params, nu, title=title, extra_sims=extra)
-    paths = save_figure(fig, stem)
+    check_writable(Path(f"{stem}.{formats[0]}"))
+    fig, _ = six_panel(traj, trial, params, nu, title=title)
+    paths = save_figure(fig, stem, formats=formats, close=True)
     for p in paths:
-        print(f"wrote {p}")
+        log.info("wrote %s", p)
     return paths
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from etid.parameter_sets import parameter_set
     from etid.simulate import simulate
 
-    trial = _load_trial(args)
+    if args.fit:
+        from etid.fitting.result import FitResult
+        from etid.report.figures.fit import fit_figure
+
+        if args.params or args.param:
+            raise EtidError("--fit and --params/--param name two parameter sets: expected one")
+        fit = FitResult.load(args.fit)
+        trial = _fit_trial_for(fit, args)
+        stem, formats = _figure_target(args.out, Path(args.fit).with_suffix(""))
+        if formats != ("png",) and args.out:
+            raise EtidError(f"--out {args.out}: the figure of a fit is a PNG (expected FILE.png)")
+        check_writable(stem.with_suffix(".png"))
+        for p in fit_figure(fit, trial, stem, args.data_dir):
+            log.info("wrote %s", p)
+        return EXIT_OK
+    trial = _trial(args)
     if trial is None:
-        raise EtidError("plot needs --trial ID or --data FILE")
-    params = parameter_set(args.params, args.data_dir) if args.params else _default_set(trial, args)
+        raise EtidError("plot needs --trial ID, --data FILE or --fit FILE")
+    params = _parameter_set(args.params, args) if args.params else _default_set(trial, args)
     opts = _options(params, args)
     nu = _nuisance_for(trial, params)
+    stem, formats = _figure_target(args.out, Path(f"etid_{trial.id}"))
+    check_writable(Path(f"{stem}.{formats[0]}"))
     t_end = args.t_end or min(8.0, trial.t_end_s + 0.01)
     traj = simulate(params, t_end=t_end - nu["t_start"], dt=args.dt, options=opts)
-    stem = Path(args.out) if args.out else Path(f"etid_{trial.id}").resolve()
-    _plot(traj, trial, params, nu, stem.with_suffix("") if stem.suffix else stem, title=params.name)
-    return 0
+    _plot(traj, trial, params, nu, stem, formats, title=params.name)
+    return EXIT_OK
 
 
 def _fit_options(args: argparse.Namespace):
-    from etid.constants import ENV_FAST
     from etid.fitting.options import FitOptions
 
     kw = {
@@ -252,32 +515,73 @@ def _fit_options(args: argparse.Namespace):
         kw["split"] = args.split
     if args.starts is not None:
         kw["n_starts"] = args.starts
-    if args.fast or os.environ.get(ENV_FAST):
+    if getattr(args, "verbose", 0) >= 2:
+        kw["ipopt_print_level"] = 5
+    if args.fast or env_flag(ENV_FAST):
         return FitOptions.quick(**kw)
     return FitOptions(**kw)
+
+
+def _rmse_dict(res) -> dict:
+    from dataclasses import asdict
+
+    return {k: asdict(v) for k, v in res.rmse.items()}
 
 
 def cmd_fit(args: argparse.Namespace) -> int:
     from etid.fitting import batch
     from etid.report.figures.fit import fit_figure
+    from etid.report.text import fit_verdict
 
-    options = _fit_options(args)
-    out_dir = Path(args.out_dir) if args.out_dir else None
-    if args.all or args.tube is not None:
-        ids = batch.select_trials(all_trials=args.all, tube=args.tube)
-        summary = batch.fit_many(
-            ids,
-            options,
-            out_dir=out_dir,
-            force=args.force,
-            jobs=args.jobs,
-            scheduler=args.scheduler,
-            data_dir=args.data_dir,
-            figure=fit_figure,
+    is_batch = bool(args.all or args.tube is not None)
+    if not is_batch and (args.jobs is not None or args.scheduler):
+        raise EtidError(
+            "--jobs and --scheduler run batches (--all or --tube N); a single --trial or "
+            "--data fits here, in this process"
         )
-        print(summary.to_string(index=False))
-        return 0 if (summary["status"] != "failed").all() else 1
-    trial = _load_trial(args)
+    if is_batch and (args.trial or args.data):
+        raise EtidError("--all/--tube fit a batch of recorded trials: expected no --trial/--data")
+    options = _fit_options(args)
+    root = Path(args.out_dir) if args.out_dir else None
+    out_dir = batch.out_dir_for(options, root)
+    check_writable(out_dir / "x.json")  # before any work
+    if options.variant():
+        log.info("fits with these options go to %s/ (their own folder)", out_dir)
+    if is_batch:
+        if args.scheduler:
+            require_dask()
+        ids = batch.select_trials(all_trials=args.all, tube=args.tube)
+        try:
+            summary = batch.fit_many(
+                ids,
+                options,
+                out_dir=out_dir,
+                force=args.force,
+                jobs=args.jobs,
+                scheduler=args.scheduler,
+                data_dir=args.data_dir,
+                figure=fit_figure,
+                progress=progress_enabled(),
+            )
+        except batch.BatchInterrupted as exc:
+            done = batch.summary_frame(exc.rows, ids)
+            _print_batch(args, done)
+            saved = [r["trial"] for r in exc.rows if r.get("status") in ("fitted", "skipped")]
+            print(
+                f"etid: interrupted: {len(saved)} fits saved in {out_dir}"
+                + (f" ({', '.join(saved)})" if saved else "")
+                + f"; {len(exc.pending)} not fitted"
+                + (f" ({', '.join(exc.pending)})" if exc.pending else "")
+                + ": run the same command again to resume",
+                file=sys.stderr,
+            )
+            return EXIT_INTERRUPTED
+        _print_batch(args, summary)
+        failed = summary[summary["status"] == "failed"]
+        for row in failed.itertuples():
+            log.error("%s failed: %s", row.trial, row.message)
+        return EXIT_OK if failed.empty else EXIT_FAILED
+    trial = _trial(args)
     if trial is None:
         raise EtidError("fit needs --trial ID, --data FILE, --tube N or --all")
     res, path, skipped = batch.fit_and_save(
@@ -286,50 +590,118 @@ def cmd_fit(args: argparse.Namespace) -> int:
         out_dir=out_dir,
         force=args.force,
         data_dir=args.data_dir,
-        verbose=True,
         figure=fit_figure,
+        progress=log.info,
     )
     if skipped:
-        print(f"{path}: already fitted with the same data and options (use --force to refit)")
-    print(res.summary())
-    return 0
+        log.info("%s: already fitted with the same data, options and code (--force refits)", path)
+    verdict = fit_verdict(res)
+    if args.json:
+        emit(
+            args,
+            data={
+                "trial": res.trial_id,
+                "file": str(path),
+                "skipped": skipped,
+                "verdict": verdict,
+                "rmse": _rmse_dict(res),
+                "free": {n: res.parameters[n] for n in res.free},
+                "nuisance": res.nuisance,
+                "at_bounds": res.at_bounds,
+                "units": {n: res.units.get(n, "") for n in (*res.free, *res.nuisance)},
+            },
+        )
+    else:
+        print(res.summary())
+        print(verdict)
+    return EXIT_OK
+
+
+def _print_batch(args: argparse.Namespace, summary) -> None:
+    cols = [
+        c
+        for c in (
+            "trial",
+            "status",
+            "pressure_kPa",
+            "flow_Lmin",
+            "length_mm",
+            "wall_time_s",
+            "message",
+        )
+        if c in summary.columns
+    ]
+    df = summary[cols].astype(object).where(summary[cols].notna(), None)
+    print_table(args, df, shrink=["message"])
 
 
 def cmd_report(args: argparse.Namespace) -> int:
     from etid.report import tables as report
 
-    fits = Path(args.dir) if args.dir else None
+    fits = Path(args.fits_dir) if args.fits_dir else None
+
+    def show(df, extra: str | None = None) -> None:
+        if args.json:
+            emit(
+                args, data={"table": df.to_dict("records"), **({"summary": extra} if extra else {})}
+            )
+            return
+        if args.markdown:
+            print(report.markdown(df))
+        else:
+            text = df.rename(columns=lambda c: _SHORT.get(c, c))
+            print(format_table(text, shrink=["bounds", "at_bounds"], optional=["wall_s"]))
+        if extra:
+            print(extra)
+
+    if args.out and args.what not in ("gain", "fills"):
+        raise EtidError(
+            f"--out is the figure of `report gain` or `report fills`, not of {args.what}"
+        )
     if args.what == "fits":
-        print(report.fits_table(fits, markdown=args.markdown))
+        df = report.fits_frame(fits)
+        if not args.json and not args.markdown:
+            print(f"# {df['model'].iloc[0]} fits in {fits or 'fits'}/ (exact simulator RMSE)")
+            df = df.drop(columns=["model"])
+        show(df)
     elif args.what == "params":
-        df = report.parameter_table(report.may_fits(fits), args.data_dir)
-        print(report.markdown(df) if args.markdown else df.to_string(index=False))
+        show(report.parameter_table(report.may_fits(fits), args.data_dir))
     elif args.what == "bursts":
-        df = report.burst_table(fits)
-        print(report.markdown(df) if args.markdown else df.to_string(index=False))
+        show(report.burst_table(fits))
     elif args.what == "compartments":
-        df = report.compartment_table(fits)
-        print(report.markdown(df) if args.markdown else df.to_string(index=False))
+        show(report.compartment_table(fits))
     elif args.what == "gain":
         df = report.gain_report(fits, args.data_dir, figure=args.out)
-        print(report.markdown(df) if args.markdown else df.to_string(index=False))
-        print(report.gain_summary(df))
+        show(df, report.gain_summary(df))
     elif args.what == "fills":
         from etid.analysis import fills as source
         from etid.report.figures.fills import fills_figure
 
         table, results = source.fit_fills(args.data_dir, return_fits=True)
         cols = [c for c in FILL_COLUMNS if c in table.columns]
-        compact = table[cols]
-        print(report.markdown(compact) if args.markdown else compact.to_string(index=False))
-        print(table.attrs["consistency"]["statement"])
+        show(table[cols], table.attrs["consistency"]["statement"])
         cls = source.classification_table(table)
-        print(report.markdown(cls) if args.markdown else cls.to_string(index=False))
+        if not args.json:
+            print(report.markdown(cls) if args.markdown else format_table(cls))
         if args.out:
             for p in fills_figure(results, args.out, data_dir=args.data_dir):
-                print(f"wrote {p}")
-    return 0
+                log.info("wrote %s", p)
+    return EXIT_OK
 
+
+_SHORT = {
+    "flow_Lmin": "Q_Lmin",
+    "hand_P_kPa": "hand_P",
+    "hand_flow_Lmin": "hand_Q",
+    "hand_L_mm": "hand_L",
+    "beats_hand": "beats",
+    "flow_gain": "gain",
+    "at_bounds": "bounds",
+    "two_flow_Lmin": "two_Q_Lmin",
+    "one_flow_Lmin": "one_Q_Lmin",
+    "one_cost_at_two_sigma": "one_cost@2σ",
+}
+"""Shorter column names for the text tables (the JSON and Markdown keep the full ones)."""
 
 FILL_COLUMNS = (
     "trial",
@@ -356,125 +728,280 @@ def cmd_joint(args: argparse.Namespace) -> int:
     from etid.report import tables as report
     from etid.trials import load_trial
 
-    fits_folder = Path(args.dir) if args.dir else fits_dir()
+    fits_folder = Path(args.fits_dir) if args.fits_dir else fits_dir()
     out = Path(args.out) if args.out else fits_folder / "analysis" / "joint.json"
     check_writable(out)
     fits = report.may_fits(fits_folder)
     trials = [load_trial(f.trial_id, args.data_dir) for f in fits]
-    res = joint_fit(fits, trials, cycles=args.cycles, progress=lambda m: print(m, flush=True))
+    res = joint_fit(fits, trials, cycles=args.cycles, progress=log.info)
     res.save(out)
-    print(f"wrote {out}")
-    print(report.joint_table(res, as_markdown=args.markdown))
-    return 0
+    log.info("wrote %s", out)
+    if args.json:
+        emit(args, data=res.to_dict())
+    else:
+        print(report.joint_table(res, as_markdown=args.markdown))
+    return EXIT_OK
 
 
-# ---- parser --------------------------------------------------------------------------------
+# ---- parser ----------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="etid", description="Identify everting-tube eversion models from lab trials."
-    )
     from etid._version import __version__
 
+    p = Parser(
+        prog="etid",
+        description="Identify everting-tube eversion models from lab trials.",
+        epilog=EPILOG,
+        formatter_class=HelpFormatter,
+    )
     p.add_argument("--version", action="version", version=f"etid {__version__}")
-    sub = p.add_subparsers(dest="command", required=True)
+    add_verbosity(p)
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    s = sub.add_parser("trials", help="the recorded trials (manifest)")
-    s.set_defaults(func=cmd_trials)
+    s = add_command(
+        sub,
+        "trials",
+        cmd_trials,
+        help="the recorded trials of the manifest (and the built-in demo)",
+        examples=["etid trials", "etid trials --json"],
+    )
+    add_json(s)
+    add_data_dir(s)
 
-    s = sub.add_parser("check", help="validate one recording and summarise it")
-    s.add_argument("file")
-    s.add_argument("--rig")
-    s.set_defaults(func=cmd_check)
+    s = add_command(
+        sub,
+        "check",
+        cmd_check,
+        help="validate input files: recordings, rigs, parameter files, saved fits",
+        description="Validate input files and summarise each: a recording (.csv) with its "
+        "warnings, a rig (.toml/.json with [known]), a parameter file (.toml/.json/.txt) or a "
+        "saved fit (.json). Each bad file is one error line; the exit status is 2 if any is.",
+        examples=[
+            "etid check run1.csv run2.csv --rig my-rig.toml",
+            "etid check --rig my-rig.toml",
+            "etid check fits/tube1_t2.json",
+        ],
+    )
+    s.add_argument("files", nargs="*", metavar="FILE", help="files to check")
+    s.add_argument("--rig", metavar="FILE", help="rig description for the recordings")
+    add_json(s)
+    add_data_dir(s)
 
-    s = sub.add_parser("params", help="the parameter registry, or one parameter set")
-    s.add_argument("--set", help="baseline, modified, demo, 2comp/setN, ... or a file")
-    _common(s)
-    s.set_defaults(func=cmd_params)
+    s = add_command(
+        sub,
+        "params",
+        cmd_params,
+        help="the parameter registry, or one parameter set (and write it)",
+        description="Without options: every parameter with its unit, role, default, Table 1's "
+        "bounds and physical domain. With --set: one parameter set (built in, the author's "
+        "hand-tuned sets, or a file), --param values over it, --out to write it.",
+        examples=[
+            "etid params",
+            "etid params --set 2comp/set8",
+            "etid params --set demo --param Psource=130000 --out my.toml",
+        ],
+    )
+    s.add_argument(
+        "--set",
+        "--params",
+        dest="set",
+        metavar="NAME|FILE",
+        help="baseline, modified, demo, 2comp/setN, 1comp/setN, jul23/setN or a file",
+    )
+    s.add_argument(
+        "--param",
+        metavar="NAME=VALUE",
+        action="append",
+        type=name_value,
+        default=[],
+        help="set one parameter (SI units); repeatable",
+    )
+    add_out(s, "write the set as a parameter file (.toml or .json)")
+    add_json(s)
+    add_data_dir(s)
 
-    s = sub.add_parser("simulate", help="run the exact simulator")
-    _trial_source(s)
-    s.add_argument("--params", help="parameter set name or file (.toml/.json/.txt)")
-    s.add_argument("--fit", help="a saved fit (fits/<trial>.json): re-simulate it")
-    s.add_argument("--out", help="write the trajectory as CSV")
+    s = add_command(
+        sub,
+        "simulate",
+        cmd_simulate,
+        help="run the exact simulator",
+        description="Run the exact simulator: a parameter set (default: the trial's "
+        "hand-tuned set) or a saved fit, with the data overlaid when a trial is given. With "
+        "--fit, the CSV holds what the sensors would read at the recording's sample times "
+        "(the recording is needed).",
+        examples=[
+            "etid simulate --params modified --preset seed --t-end 8 --out traj.csv",
+            "etid simulate --trial tube1_t4 --plot --out-dir figures",
+            "etid simulate --fit fits/tube1_t2.json --out sensors.csv",
+        ],
+    )
+    add_trial_source(s)
+    add_params(s, "parameter set name or file (.toml/.json/.txt)")
+    s.add_argument("--fit", metavar="FILE", help="a saved fit (fits/<trial>.json): re-simulate it")
+    add_out(s, "write the trajectory as CSV")
     s.add_argument("--plot", action="store_true", help="also write the six-panel figure")
+    add_out_dir(s, "folder for the figure when there is no --out (default: .)")
     _simulate_args(s)
-    _common(s)
-    s.set_defaults(func=cmd_simulate)
+    add_json(s)
+    add_data_dir(s)
 
-    s = sub.add_parser("plot", help="six-panel figure of data and simulation")
-    _trial_source(s)
-    s.add_argument("--params", help="parameter set (default: the trial's hand-tuned set)")
-    s.add_argument("--out", help="file stem for the PNG and SVG")
+    s = add_command(
+        sub,
+        "plot",
+        cmd_plot,
+        help="six-panel figure of data and simulation, or of a saved fit",
+        examples=[
+            "etid plot --trial tube2_t1 --params my.toml --out fig.png",
+            "etid plot --fit fits/tube1_t2.json --out tube1_t2.png",
+        ],
+    )
+    add_trial_source(s)
+    add_params(s, "parameter set (default: the trial's hand-tuned set)")
+    s.add_argument("--fit", metavar="FILE", help="a saved fit: its figure")
+    add_out(s, "the figure: FILE.png, .svg or .pdf; without a suffix, PNG and SVG")
     _simulate_args(s)
-    _common(s)
-    s.set_defaults(func=cmd_plot)
+    add_data_dir(s)
 
-    s = sub.add_parser("fit", help="fit a trial (or a batch) by multiple shooting")
-    _trial_source(s)
+    s = add_command(
+        sub,
+        "fit",
+        cmd_fit,
+        help="fit a trial (or a batch) by multiple shooting",
+        description="Fit a trial, or a batch (--all, --tube N), by multiple shooting; validate "
+        "on the exact simulator; write <out-dir>/<trial>.json and .png (the figure first, the "
+        "JSON last) and end with a one-line verdict. A fit already current (same data, options "
+        "and code, every output present) is skipped unless --force. Fits of other kinds go to "
+        "their own folder under --out-dir: --model one to one/, --bounds wide to wide/, --fast "
+        "to fast/ ... "
+        f"${ENV_FAST}=1 acts as --fast.",
+        examples=[
+            "etid fit --trial tube1_t2 --out-dir my-fits",
+            "etid fit --all --jobs 2",
+            "etid fit --tube 3 --scheduler tls://scheduler.lab:8786",
+            "etid fit --data run1.csv --rig my-rig.toml --model one",
+        ],
+    )
+    add_trial_source(s)
     s.add_argument("--all", action="store_true", help="every recorded eversion trial")
-    s.add_argument("--tube", type=int, help="every eversion trial of one tube")
-    s.add_argument("--model", choices=("one", "two"), default="two")
-    s.add_argument("--split", choices=(SPLIT_HOUSING, SPLIT_SUPPLY_LINE))
-    s.add_argument("--preset", choices=PRESETS, default="evtmod")
-    s.add_argument("--bounds", choices=("table", "wide"), default="table")
-    s.add_argument("--t-end", type=float, default=8.0, help="fit window end, s")
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--starts", type=int, help="multiple-shooting starts")
+    s.add_argument("--tube", type=positive_int, metavar="N", help="every eversion trial of tube N")
+    s.add_argument("--model", choices=("one", "two"), default="two", help="compartments")
+    s.add_argument(
+        "--split", choices=(SPLIT_HOUSING, SPLIT_SUPPLY_LINE), help="split (default: the preset's)"
+    )
+    s.add_argument("--preset", choices=PRESETS, default="evtmod", help="model preset")
+    s.add_argument(
+        "--bounds",
+        choices=("table", "wide"),
+        default="table",
+        help="Table 1's bounds, or physically motivated wide ones",
+    )
+    s.add_argument("--t-end", type=positive_float, default=8.0, metavar="S", help="window end, s")
+    s.add_argument("--seed", type=nonnegative_int, default=0, help="random seed of the screen")
+    s.add_argument(
+        "--starts",
+        type=positive_int,
+        metavar="N",
+        help="multiple-shooting starts (default: 4, --fast 2)",
+    )
     s.add_argument("--fast", action="store_true", help="fewer starts and stages (a quick look)")
-    s.add_argument("--force", action="store_true", help="refit even if already fitted")
-    s.add_argument("--out-dir", help="where fits go (default: fits/)")
-    s.add_argument("--jobs", type=int, default=None, help="parallel processes (batch)")
-    s.add_argument("--scheduler", help="Dask scheduler address (batch on a cluster)")
-    _common(s)
-    s.set_defaults(func=cmd_fit)
+    s.add_argument("--force", action="store_true", help="refit even if current, replace any fit")
+    add_out_dir(s, "root folder of the fits (default: fits/)")
+    add_batch(s)
+    add_json(s)
+    add_data_dir(s)
 
-    s = sub.add_parser("report", help="tables (and figures) from the saved fits and the data")
+    s = add_command(
+        sub,
+        "report",
+        cmd_report,
+        help="tables (and figures) from the saved fits and the data",
+        description="Tables of saved fits (4 significant figures): fits: errors against the "
+        "hand-tuned sets; params: parameters across trials; bursts: growth bursts in data and "
+        "fits; compartments: one against two (fits/ and fits/one/); gain: the flow-sensor "
+        "gain; fills: the source from the fixed-volume fills. A folder that mixes fits of "
+        "different kinds is refused.",
+        examples=[
+            "etid report fits --markdown",
+            "etid report params --fits-dir fits/one --json",
+            "etid report gain --out fits/analysis/gain",
+        ],
+    )
     s.add_argument(
         "what",
         choices=("fits", "params", "bursts", "compartments", "gain", "fills"),
-        help="fits: errors vs the hand-tuned sets; params: parameters across trials; bursts: "
-        "growth bursts in data and fits; compartments: one vs two; gain: the flow-sensor "
-        "gain; fills: the source from the fixed-volume fills",
+        help="which table",
     )
-    s.add_argument("--dir", help="folder of fits (default: fits/)")
-    s.add_argument("--out", help="file stem for a figure (gain, fills)")
-    s.add_argument("--markdown", action="store_true")
-    _common(s)
-    s.set_defaults(func=cmd_report)
+    add_fits_dir(s)
+    add_out(s, "file stem of the figure (gain, fills)")
+    add_json(s, markdown=True)
+    add_data_dir(s)
 
-    s = sub.add_parser(
+    s = add_command(
+        sub,
         "joint",
+        cmd_joint,
         help="joint fit of the May trials, parameters shared by tube, rig and brake setting",
+        examples=[
+            "etid joint --markdown",
+            "etid joint --fits-dir my-fits --out my-fits/joint.json",
+        ],
     )
-    s.add_argument("--dir", help="folder of the separate fits (default: fits/)")
-    s.add_argument("--out", help="result file (default: <--dir>/analysis/joint.json)")
-    s.add_argument("--cycles", type=int, default=4)
-    s.add_argument("--markdown", action="store_true")
-    _common(s)
-    s.set_defaults(func=cmd_joint)
+    add_fits_dir(s, "folder of the separate fits")
+    add_out(s, "result file (default: <fits-dir>/analysis/joint.json)")
+    s.add_argument("--cycles", type=positive_int, default=4, help="block-coordinate cycles")
+    add_json(s, markdown=True)
+    add_data_dir(s)
     return p
+
+
+EPILOG = """\
+exit status: 0 ok; 1 a batch item failed (the others were done) or an unexpected error;
+2 bad input (the one-line message names the file, column, option or parameter); 130
+interrupted (what was saved is said).
+
+environment: ETID_DATA_DIR (the lab's data, as --data-dir), ETID_REFERENCE_DIR (the golden
+trajectories), ETID_FAST=1 (etid fit --fast, for notebooks and examples).
+
+Results go to stdout, progress and warnings to stderr (--quiet, -v); --debug shows the
+traceback of an unexpected error."""
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    configure_logging(args.quiet, args.verbose)
     try:
-        return int(args.func(args) or 0)
+        return int(args.func(args) or EXIT_OK)
     except EtidError as exc:
         print(f"etid: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
-        print("etid: interrupted", file=sys.stderr)
-        return 130
+        print("etid: interrupted (results already written are complete)", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except BrokenPipeError:  # e.g. `etid trials | head`
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
-        return 0
-    except (OSError, ValueError) as exc:
-        if os.environ.get("ETID_DEBUG"):
+        return EXIT_OK
+    except OSError as exc:  # the environment: a full disk, a folder that cannot be read
+        if args.debug:
             raise
-        print(f"etid: error: {type(exc).__name__}: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
+        from etid._io import os_error
+
+        where = exc.filename if exc.filename is not None else "etid"
+        print(f"etid: error: {os_error(where, 'use', exc)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except Exception as exc:
+        if args.debug:
+            raise
+        print(
+            f"etid: error: unexpected {_one_line(exc)} (a bug: run with --debug for the traceback)",
+            file=sys.stderr,
+        )
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -155,12 +155,27 @@ def test_check_recording_summary(data_dir: Path) -> None:
     assert info.flow_logging in text
 
 
+def test_a_copy_named_like_the_lab_file_is_still_a_user_trial(
+    data_dir: Path, tmp_path: Path
+) -> None:
+    """Only the manifest's own file in the data folder is that trial; a copy elsewhere, even
+    under the very same name, is a user's file (and says so)."""
+    info = MANIFEST["tube1_t2"]
+    copy = tmp_path / Path(str(info.file)).name
+    copy.write_bytes((data_dir / str(info.file)).read_bytes())
+    trial = trials.read_recording(copy)
+    assert trial.id.startswith("user-") and trial.id != "tube1_t2"
+    assert trial.info.campaign == "user"
+    assert any("tube1_t2" in w and "user" in w for w in trial.warnings)
+    assert trials.read_recording(data_dir / str(info.file)).id == "tube1_t2"
+
+
 def test_read_recording_of_a_copy_is_a_user_trial(data_dir: Path, tmp_path: Path) -> None:
     info = MANIFEST["tube3_t3"]
     copy = tmp_path / "my_copy.csv"
     copy.write_bytes((data_dir / str(info.file)).read_bytes())
     trial = trials.read_recording(copy)
-    assert trial.id == "my_copy"
+    assert trial.id == f"user-my_copy-{trial.sha256[:8]}"
     assert trial.info.campaign == "user"
     assert trial.info.hash == "71e05251"  # the CSV's own processing id, a string
     assert trial.info.flow_gain_prior == (0.03, 3.0)

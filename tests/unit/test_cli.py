@@ -177,8 +177,8 @@ def test_check_missing_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) 
 def test_simulate_demo_to_csv(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     out_csv = tmp_path / "demo.csv"
     code, out, err = run(capsys, "simulate", "--trial", "demo", "--out", str(out_csv))
-    assert code == 0 and err == ""
-    assert f"wrote {out_csv}" in out
+    assert code == 0 and out == ""  # the result is the file; what was written is said on stderr
+    assert f"etid: wrote {out_csv}" in err
     df = pd.read_csv(out_csv)
     missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
     assert not missing
@@ -202,8 +202,9 @@ def test_simulate_baseline_seed_preset(capsys: pytest.CaptureFixture[str], tmp_p
         "1",
         "--out",
         str(out_csv),
+        "--quiet",
     )
-    assert code == 0 and err == ""
+    assert code == 0 and err == ""  # --quiet: nothing but warnings on stderr
     df = pd.read_csv(out_csv)
     assert all(c in df.columns for c in REQUIRED_COLUMNS)
     assert len(df) == 400  # 1 s at 2.5 ms
@@ -244,11 +245,11 @@ def test_simulate_with_an_empty_data_folder(
 def test_plot_demo(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     stem = tmp_path / "figure"
     code, out, err = run(capsys, "plot", "--trial", "demo", "--out", str(stem), "--t-end", "3")
-    assert code == 0 and err == ""
+    assert code == 0 and out == ""
     png, svg = tmp_path / "figure.png", tmp_path / "figure.svg"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert svg.read_text()[:200].lstrip().startswith(("<?xml", "<svg"))
-    assert f"wrote {png}" in out and f"wrote {svg}" in out
+    assert f"wrote {png}" in err and f"wrote {svg}" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["figure.png", "figure.svg"]
 
 

@@ -131,7 +131,7 @@ def test_valid_file_loads_and_converts_units(n: int, seed: int) -> None:
     np.testing.assert_allclose(data[TIP], frame["tof_pos_mm_1"] / 1000.0, rtol=1e-14)
     np.testing.assert_allclose(data[THETA_REEL], frame["reel_radians_1"], rtol=1e-14)
     assert trial.sha256 == digest
-    assert trial.id == "tube"
+    assert trial.id == f"user-tube-{digest[:8]}"
     assert trial.path == path
     assert trial.rig == {}
     info = trial.info

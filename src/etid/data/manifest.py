@@ -19,6 +19,10 @@ from etid import paths
 from etid.constants import DEMO_TRIAL
 from etid.errors import EtidError
 
+USER_ID_PREFIX = "user-"
+"""Ids of users' recordings start with this (``user-<file stem>-<sha256[:8]>``); no manifest
+id may, so a user's file never takes a recorded trial's identity."""
+
 
 # ---- the manifest ------------------------------------------------------------------------------
 @dataclass(frozen=True)
@@ -147,6 +151,12 @@ def read_manifest(path: Path) -> dict[str, TrialInfo]:
         raise EtidError("trials.toml: no [trials.<id>] tables (expected at least one trial)")
     if DEMO_TRIAL in table:
         raise EtidError(f"trials.toml: trial id '{DEMO_TRIAL}' is reserved (expected another)")
+    for tid in table:
+        if str(tid).startswith(USER_ID_PREFIX):
+            raise EtidError(
+                f"trials.toml: trial id {tid!r}: the prefix '{USER_ID_PREFIX}' is reserved for "
+                "users' files (expected another id)"
+            )
     return {tid: _parse_entry(tid, entry) for tid, entry in table.items()}
 
 

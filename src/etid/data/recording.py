@@ -21,6 +21,18 @@ The flow is never rescaled on loading (the May 2024 files read about ten times l
 estimates the sensor gain within ``TrialInfo.flow_gain_prior``). Every problem with a file
 is raised as a one-line :class:`~etid.errors.EtidError`
 ``<file name>: <where> <what> (expected <what>)``.
+
+Beyond the format, the content must be plausible for the rig: values in the wrong unit
+(milliseconds, kPa or Pa in the psi column, a gauge pressure far above the supply's, metres in
+the mm column), a reel length beyond 10 m, a recording shorter than 0.1 s, or nothing recorded
+at all (pressure, flow and length all constant) are refused. What is odd but usable is kept
+and said in a warning (:attr:`Trial.warnings`, logged on loading and printed by ``etid
+check``): a constant signal, and a time axis that does not start at 0, which is **shifted** so
+that the first sample is at t = 0 (etid's time origin; the warning gives the shift).
+
+A file is a trial of the manifest only when it *is* that trial's recording in the data folder;
+any other file, whatever its name, is a user trial with the id ``user-<stem>-<sha256[:8]>``, so
+it never takes a recorded trial's (or ``demo``'s) identity.
 """
 
 from __future__ import annotations
@@ -29,6 +41,7 @@ import csv
 import difflib
 import hashlib
 import io
+import logging
 import re
 from collections.abc import Sequence
 from pathlib import Path
@@ -37,6 +50,7 @@ import numpy as np
 import pandas as pd
 
 from etid import paths
+from etid._io import os_error
 from etid.constants import (
     DEMO_TRIAL,
     FLOW,
@@ -54,6 +68,7 @@ from etid.constants import (
     T,
 )
 from etid.data.manifest import (
+    USER_ID_PREFIX,
     TrialInfo,
     find_trial_id,
     manifest_path,
@@ -92,11 +107,29 @@ MAX_SECONDS = 600.0
 MAX_METRES_MM = 3.0
 """A moving reel length whose |values| and range stay below this looks like metres, not mm."""
 
+MAX_LENGTH_MM = 10_000.0
+"""Largest plausible |reel length| or |tip distance|, mm (10 m; the tubes are below 1 m)."""
+
+MAX_SPEED_MM_S = 100_000.0
+"""Largest plausible |reel speed|, mm/s (100 m/s)."""
+
+MIN_DURATION_S = 0.1
+"""Shortest plausible recording, s."""
+
+MAX_START_S = 1.0
+"""A time axis starting after this (s), or before 0, is shifted to start at 0."""
+
+SUPPLY_FACTOR, SUPPLY_MARGIN_PSI = 2.0, 3.0
+"""The housing's gauge pressure stays below SUPPLY_FACTOR × supply + SUPPLY_MARGIN_PSI (the
+lab's fills overshoot their regulator by up to 35 %); more looks like kPa in the psi column."""
+
 USER_FLOW_GAIN_PRIOR = (0.03, 3.0)
 """Prior range of the flow-sensor gain for a recording that is not in the manifest."""
 
 USER_FLOW_LOGGING = "unknown (user file): gain fitted"
 USER_CAMPAIGN = "user"
+
+log = logging.getLogger(__name__)
 
 _EXPECTED_HEADER = "the lab's CSV header: " + ", ".join(REQUIRED_COLUMNS) + ", ..."
 _KNOWN_COLUMNS = frozenset(RAW_NUMERIC_COLUMNS) | frozenset(RAW_TEXT_COLUMNS)
@@ -273,6 +306,106 @@ def _check_units(fname: str, cols: dict[str, np.ndarray], lines: np.ndarray) -> 
         )
 
 
+def _duration(seconds: float) -> str:
+    """A duration with its unit: 5.5 µs, 3.2 ms, 12 s."""
+    if seconds < 1e-3:
+        return f"{seconds * 1e6:.3g} µs"
+    if seconds < 1.0:
+        return f"{seconds * 1e3:.3g} ms"
+    return f"{seconds:.4g} s"
+
+
+def _check_content(fname: str, cols: dict[str, np.ndarray], lines: np.ndarray) -> None:
+    """Refuse content the rig cannot have recorded (after :func:`_check_units`)."""
+    t = cols["time_sec"]
+    duration = float(t[-1] - t[0])
+    if duration < MIN_DURATION_S:
+        raise _fail(
+            fname,
+            f"column 'time_sec' spans {_duration(duration)} over {len(t)} samples (expected "
+            f"seconds: a recording of at least {MIN_DURATION_S:g} s)",
+        )
+    for col, limit, unit in (
+        ("reel_lin_mm_1", MAX_LENGTH_MM, "mm"),
+        ("tof_pos_mm_1", MAX_LENGTH_MM, "mm"),
+        ("reel_lin_mm_2", MAX_SPEED_MM_S, "mm/s"),
+    ):
+        if col not in cols:
+            continue
+        v = cols[col]
+        i = int(np.argmax(np.abs(v)))
+        if abs(float(v[i])) > limit:
+            raise _fail(
+                fname,
+                f"row {lines[i]}, column '{col}': {float(v[i]):.3g} {unit} (expected |value| "
+                f"below {_big(limit)} {unit}: the rig's tubes are shorter than 1 m)",
+            )
+    if "supply_psi" in cols:
+        supply = cols["supply_psi"]
+        s_max = float(np.abs(supply).max())
+        if s_max > MAX_ABS_PSI:
+            raise _fail(
+                fname,
+                f"column 'supply_psi' values up to {_big(s_max)} look like kPa or Pa "
+                f"(expected psi gauge, below about {MAX_ABS_PSI:g})",
+            )
+        if float(supply.min()) < 0:
+            i = int(np.argmin(supply))
+            raise _fail(
+                fname,
+                f"row {lines[i]}, column 'supply_psi': {float(supply[i]):.3g} psi (expected "
+                "the regulator's gauge pressure, ≥ 0)",
+            )
+        p = cols["press_psi_1"]
+        limit = SUPPLY_FACTOR * s_max + SUPPLY_MARGIN_PSI
+        i = int(np.argmax(p))
+        if s_max > 0 and float(p[i]) > limit:
+            raise _fail(
+                fname,
+                f"row {lines[i]}, column 'press_psi_1': {float(p[i]):.3g} psi, far above what "
+                f"the supply of {s_max:.3g} psi (column 'supply_psi') can give (about "
+                f"{limit:.3g} psi at most): looks like kPa, or the supply is wrong (expected "
+                "psi gauge)",
+            )
+    signals = {"press_psi_1": "psi", "flow_lpm_1": "L/min", "reel_lin_mm_1": "mm"}
+    if all(float(np.ptp(cols[c])) == 0.0 for c in signals):
+        values = ", ".join(f"{c} = {float(cols[c][0]):g} {u}" for c, u in signals.items())
+        raise _fail(
+            fname,
+            f"pressure, flow and reel length are constant ({values}): nothing was recorded "
+            "(expected a run of the rig)",
+        )
+
+
+def _content_warnings(cols: dict[str, np.ndarray], kind: str) -> list[str]:
+    """What is odd but usable: constant signals, a time axis that does not start at 0."""
+    out = []
+    names = {"press_psi_1": ("pressure", "psi"), "flow_lpm_1": ("flow", "L/min")}
+    if kind == KIND_EVERSION:
+        names["reel_lin_mm_1"] = ("reel length", "mm")
+    for col, (what, unit) in names.items():
+        v = cols[col]
+        if float(np.ptp(v)) == 0.0:
+            out.append(
+                f"column '{col}' is constant at {float(v[0]):g} {unit}: the {what} never "
+                "changes, so a fit has nothing of it to match"
+            )
+    t0 = float(cols["time_sec"][0])
+    if t0 < 0 or t0 > MAX_START_S:
+        out.append(
+            f"column 'time_sec' starts at {t0:.6g} s: shifted by {-t0:+.6g} s so that the "
+            "recording starts at t = 0 (etid's time origin)"
+        )
+    return out
+
+
+def user_trial_id(path: Path, sha256: str) -> str:
+    """The id of a user's recording: ``user-<file stem>-<first 8 hex digits of its sha256>``
+    (never a manifest id, alias or ``demo``)."""
+    stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", path.stem).strip("_.") or "file"
+    return f"{USER_ID_PREFIX}{stem}-{sha256[:8]}"
+
+
 def _first_text(df: pd.DataFrame, col: str) -> str | None:
     if col not in df.columns:
         return None
@@ -303,14 +436,26 @@ def _user_info(
     )
 
 
-def _manifest_info_for(path: Path, trial_id: str | None) -> TrialInfo | None:
-    manifest = read_manifest(manifest_path())
-    if trial_id is not None:
-        tid = find_trial_id(trial_id)
-        return manifest.get(tid) if tid else None
-    for info in manifest.values():
+def manifest_file(info: TrialInfo, data_dir: str | Path | None = None) -> Path | None:
+    """Where the data folder holds a manifest trial's recording (None without a file)."""
+    if info.file is None:
+        return None
+    return paths.data_dir(data_dir, required=False) / info.file
+
+
+def _same_file(a: Path, b: Path | None) -> bool:
+    try:
+        return b is not None and a.samefile(b)
+    except OSError:
+        return False
+
+
+def _manifest_info_for(path: Path, data_dir: str | Path | None) -> TrialInfo | None:
+    """The manifest entry whose recording ``path`` is (the very file in the data folder)."""
+    for info in read_manifest(manifest_path()).values():
         if info.file and Path(info.file).name == path.name:
-            return info
+            if _same_file(path, manifest_file(info, data_dir)):
+                return info
     return None
 
 
@@ -319,6 +464,7 @@ def read_recording(
     *,
     rig: str | Path | None = None,
     trial_id: str | None = None,
+    data_dir: str | Path | None = None,
 ) -> Trial:
     """Read and validate a CSV in the lab's format.
 
@@ -327,29 +473,53 @@ def read_recording(
         rig: a rig description (``.toml``/``.json``, see :func:`load_rig`); by default the
             known parameters of ``experiments/rig.toml`` for manifest trials, none for
             other files.
-        trial_id: id to give the trial; a manifest id/alias/hash takes that trial's
-            :class:`TrialInfo`. By default a file named like a manifest file is that
-            trial, any other file is a user trial named after the file stem.
+        trial_id: id to give a user's file (not a manifest id, alias or ``demo``). By
+            default the file is the manifest trial whose recording it is (the file in the
+            data folder), any other file a user trial ``user-<stem>-<sha256[:8]>``.
+        data_dir: the data folder that holds the manifest's recordings (see
+            :func:`etid.paths.data_dir`).
 
     Returns:
-        The trial, with tidy SI data (see the module docstring) and the file's SHA-256.
+        The trial, with tidy SI data (see the module docstring), the file's SHA-256 and the
+        warnings about its content.
 
     Raises:
-        EtidError: the file is missing, empty, not a CSV, lacks a required column, has a
-            non-numeric/NaN/inf value in a used column, non-increasing time, fewer than
-            ``MIN_SAMPLES`` samples or values in the wrong units. The one-line message
-            names the file, the row (1-based line of the file, header = 1) and column.
+        EtidError: the file is missing, unreadable, empty, not a CSV, lacks a required column,
+            has a non-numeric/NaN/inf value in a used column, non-increasing time, fewer than
+            ``MIN_SAMPLES`` samples, values in the wrong units or implausible content, or
+            ``trial_id`` names a recorded trial. The one-line message names the file, the
+            row (1-based line of the file, header = 1) and column.
     """
     path = Path(path)
+    info = _manifest_info_for(path, data_dir)
+    if trial_id is not None:
+        named = find_trial_id(trial_id)
+        if named is not None and (info is None or info.id != named):
+            raise _fail(
+                path.name or str(path),
+                f"trial id {trial_id!r} names the recorded trial {named!r}, and this file is "
+                "not its recording in the data folder (expected another id for a user file)",
+            )
+    return _read(path, info, rig=rig, trial_id=trial_id)
+
+
+def _read(
+    path: Path, info: TrialInfo | None, *, rig: str | Path | None, trial_id: str | None = None
+) -> Trial:
+    """Read ``path`` as the manifest trial ``info`` (None: a user's file)."""
     fname = path.name or str(path)
-    if not path.exists():
-        raise _fail(fname, f"not found at {path} (expected a CSV file in the lab's format)")
-    if not path.is_file():
-        raise _fail(fname, f"{path} is not a file (expected a CSV file in the lab's format)")
     try:
         raw = path.read_bytes()
+    except FileNotFoundError:
+        raise _fail(
+            fname, f"not found at {path} (expected a CSV file in the lab's format)"
+        ) from None
+    except IsADirectoryError:
+        raise _fail(
+            fname, f"{path} is a folder (expected a CSV file in the lab's format)"
+        ) from None
     except OSError as exc:
-        raise _fail(fname, f"cannot be read: {exc.strerror} (expected a readable file)") from None
+        raise os_error(path, "read", exc) from None
     sha256 = hashlib.sha256(raw).hexdigest()
     text = _decode(fname, raw)
     header = _header(fname, text)
@@ -377,11 +547,35 @@ def read_recording(
     used = [*REQUIRED_COLUMNS, *(c for c in OPTIONAL_COLUMNS if c in df.columns)]
     cols = {c: _numbers(fname, df[c], c, lines) for c in used}
     _check_units(fname, cols, lines)
+    _check_content(fname, cols, lines)
+
+    if info is None:
+        tid = trial_id or user_trial_id(path, sha256)
+        info = _user_info(tid, path, df, cols.get("supply_psi"), sha256)
+        known = load_rig(rig) if rig is not None else {}
+        named = find_trial_id(path.name) or find_trial_id(path.stem)
+        notes = (
+            [
+                f"named like the recording of trial {named!r} but not that file in the data "
+                f"folder: read as the user's trial {tid!r}"
+            ]
+            if named is not None and trial_id is None
+            else []
+        )
+    else:
+        known = load_rig(rig) if rig is not None else manifest_rig()
+        notes = []
+    warnings = notes + _content_warnings(cols, info.kind)
+    for w in warnings:
+        log.warning("%s: %s", fname, w)
+    t = cols["time_sec"]
+    if t[0] < 0 or t[0] > MAX_START_S:
+        t = t - t[0]
 
     nan = np.full(len(df), np.nan)
     data = pd.DataFrame(
         {
-            T: cols["time_sec"],
+            T: t,
             P_GAUGE: cols["press_psi_1"] * PA_PER_PSI,
             FLOW: cols["flow_lpm_1"] * M3_S_PER_LPM,
             L_REEL: cols["reel_lin_mm_1"] / 1000.0,
@@ -392,23 +586,27 @@ def read_recording(
         columns=list(TRIAL_COLUMNS),
         dtype=np.float64,
     )
+    return Trial(
+        id=info.id,
+        data=data,
+        info=info,
+        path=path,
+        sha256=sha256,
+        rig=known,
+        warnings=tuple(warnings),
+    )
 
-    info = _manifest_info_for(path, trial_id)
-    if info is None:
-        info = _user_info(trial_id or path.stem, path, df, cols.get("supply_psi"), sha256)
-        known = load_rig(rig) if rig is not None else {}
-    else:
-        known = load_rig(rig) if rig is not None else manifest_rig()
-    return Trial(id=info.id, data=data, info=info, path=path, sha256=sha256, rig=known)
 
-
-def check_recording(path: str | Path, rig: str | Path | None = None) -> str:
-    """Validate a recording and return its :meth:`Trial.summary` (``etid check FILE.csv``).
+def check_recording(
+    path: str | Path, rig: str | Path | None = None, data_dir: str | Path | None = None
+) -> str:
+    """Validate a recording and return its :meth:`Trial.summary` (``etid check FILE.csv``),
+    warnings included.
 
     Raises:
         EtidError: as :func:`read_recording`.
     """
-    return read_recording(path, rig=rig).summary()
+    return read_recording(path, rig=rig, data_dir=data_dir).summary()
 
 
 def load_recorded_trial(name: str, data_dir: str | Path | None = None) -> Trial:
@@ -433,10 +631,10 @@ def load_recorded_trial(name: str, data_dir: str | Path | None = None) -> Trial:
     assert info.file is not None  # every manifest entry has a file
     base = paths.data_dir(data_dir)
     path = base / info.file
-    if not path.is_file():
+    if not path.exists():
         raise EtidError(
             f"{Path(info.file).name}: not found in {path.parent} (expected the recording of "
             f"trial {tid}, {info.file} under the data folder; get it from {paths.DATA_SOURCE}, "
             f"or use --trial {DEMO_TRIAL} for the built-in synthetic trial)"
         )
-    return read_recording(path, trial_id=tid)
+    return _read(path, info, rig=None)

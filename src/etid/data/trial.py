@@ -58,6 +58,8 @@ class Trial:
         sha256: hex SHA-256 of the file's bytes; for synthetic trials (left empty) the
             digest of the data (:func:`data_sha256`).
         rig: known rig parameters that apply, {name: SI value}.
+        warnings: what looked implausible in the recording but was accepted, one line each
+            (``etid check`` prints them; loading logs them).
 
     Comparison is by identity (the table is not hashable).
     """
@@ -68,6 +70,7 @@ class Trial:
     path: Path | None = None
     sha256: str = ""
     rig: dict[str, float] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         missing = [c for c in TRIAL_COLUMNS if c not in self.data.columns]
@@ -110,6 +113,7 @@ class Trial:
             path=self.path,
             sha256=self.sha256,
             rig=dict(self.rig),
+            warnings=self.warnings,
         )
 
     def summary(self) -> str:
@@ -165,4 +169,5 @@ class Trial:
             "(logged / true flow, fitted)",
             f"rig:          {rig}",
         ]
+        lines += [f"warning:      {w}" for w in self.warnings]
         return "\n".join(lines)

@@ -15,6 +15,7 @@ from typing import Any
 
 from etid.constants import PRESET_EVTMOD
 from etid.errors import EtidError
+from etid.model.options import preset
 from etid.model.registry import BOUNDS_TABLE, BOUNDS_WIDE, NUISANCE_NAMES, REGISTRY, check_value
 
 DEFAULT_FREE = (
@@ -48,6 +49,15 @@ NOISE_FLOOR_FRACTION = 0.02
 """Noise level per signal = max(point-to-point noise, 2 % of the signal's range): the lab's
 files are processed (smoothed), so their point-to-point noise is far below what any model
 reaches, and would let one signal dominate."""
+
+
+QUICK_BUDGET: dict[str, Any] = {
+    "n_screen": 128,
+    "n_polish": 1,
+    "polish_maxfev": 300,
+    "stages": ((3.0, 5e-3, 1e-2, 40), (1.0, 3e-3, 6e-3, 20)),
+}
+"""The budget of a quick look (:meth:`FitOptions.quick`), besides its two starts."""
 
 
 @dataclass(frozen=True)
@@ -171,15 +181,46 @@ class FitOptions:
     def quick(cls, **overrides: Any) -> FitOptions:
         """A quick look (``--fast``, ``$ETID_FAST``): fewer screened points, starts, stages
         and polish evaluations."""
-        kw: dict[str, Any] = dict(
-            n_screen=128,
-            n_starts=2,
-            n_polish=1,
-            polish_maxfev=300,
-            stages=((3.0, 5e-3, 1e-2, 40), (1.0, 3e-3, 6e-3, 20)),
-        )
+        kw: dict[str, Any] = {"n_starts": 2, **QUICK_BUDGET}
         kw.update(overrides)
         return cls(**kw)
+
+    @property
+    def is_quick(self) -> bool:
+        """The quick look's budget (screen, polish and stages of :meth:`quick`; any number
+        of starts)."""
+        return all(getattr(self, k) == v for k, v in QUICK_BUDGET.items())
+
+    def kind(self) -> dict[str, Any]:
+        """What makes fits comparable: the preset, compartments, split, bounds and budget
+        (fits of different kinds are kept in different folders and never mixed in a table)."""
+        return {
+            "preset": self.preset,
+            "compartments": self.compartments,
+            "split": self.split or preset(self.preset).split,
+            "bounds": self.bounds,
+            "budget": "fast" if self.is_quick else "full",
+        }
+
+    def variant(self) -> str:
+        """The folder of fits of this :meth:`kind` under the fits root (``fits/``): ``""`` for
+        the default, else its differences joined by ``-``: ``one`` (one compartment), the
+        preset (``seed``), the split, ``wide`` (bounds), ``fast`` (the quick budget).
+
+        >>> FitOptions(compartments=1).variant(), FitOptions.quick(bounds="wide").variant()
+        ('one', 'wide-fast')
+        """
+        k, default = self.kind(), FitOptions().kind()
+        parts = ["one"] if k["compartments"] == 1 else []
+        if k["preset"] != default["preset"]:
+            parts.append(k["preset"])
+        if k["split"] != preset(self.preset).split:
+            parts.append(k["split"].replace("_", "-"))
+        if k["bounds"] != default["bounds"]:
+            parts.append(k["bounds"])
+        if k["budget"] != default["budget"]:
+            parts.append(k["budget"])
+        return "-".join(parts)
 
     @property
     def weight(self) -> dict[str, float]:

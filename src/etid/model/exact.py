@@ -18,6 +18,7 @@ holds only the stepping and the mode logic.
 from __future__ import annotations
 
 import hashlib
+import logging
 import sys
 from pathlib import Path
 
@@ -278,6 +279,7 @@ def run(
     rec = np.ascontiguousarray(rec_steps, dtype=np.int64)
     out = np.zeros((len(rec), N_COLUMNS))
     L_tab, R_tab = options.radius_arrays()
+    _announce_compile(_run)
     _run(
         np.ascontiguousarray(p, float),
         options.encoded(),
@@ -303,6 +305,7 @@ def run_batch(
     rec = np.ascontiguousarray(rec_steps, dtype=np.int64)
     out = np.zeros((P.shape[0], len(rec), N_COLUMNS))
     L_tab, R_tab = options.radius_arrays()
+    _announce_compile(_run_batch)
     _run_batch(P, options.encoded(), L_tab, R_tab, float(dt), int(n_steps), rec, out)
     return out
 
@@ -314,3 +317,28 @@ OUTPUT_COLUMNS = {"P_sensor": C_PSENS, "f_source": C_FS, "L": C_L, "L_dot": C_LD
 def outputs(rows: np.ndarray) -> dict[str, np.ndarray]:
     """The sensed model outputs of simulator rows (last axis: columns)."""
     return {name: rows[..., c] for name, c in OUTPUT_COLUMNS.items()}
+
+
+log = logging.getLogger(__name__)
+_announced: set[str] = set()
+
+
+def _announce_compile(kernel) -> None:
+    """Say on stderr (log, INFO) that numba compiles a kernel, when its disk cache is cold:
+    the first run after an install or a change of the physics waits for it."""
+    name = kernel.__name__
+    if name in _announced or kernel.signatures:
+        return
+    _announced.add(name)
+    cache = getattr(kernel, "_cache", None)
+    try:
+        cold = not cache._cache_file._load_index()
+    except Exception:  # numba's cache internals: no message rather than a wrong one
+        return
+    if cold:
+        log.info(
+            "compiling the exact simulator's %s kernel with numba (10–20 s, once: it is "
+            "cached in %s)",
+            name.lstrip("_"),
+            getattr(cache, "_cache_path", "numba's cache folder"),
+        )

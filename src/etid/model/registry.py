@@ -74,6 +74,14 @@ class Domain:
         below = v < self.upper if self.upper_open else v <= self.upper
         return above and below
 
+    def interval(self) -> str:
+        """The domain in interval notation: ``(0, 1000]``, ``[1e6, 1e12]``."""
+        lo = "(" if self.lower_open or not math.isfinite(self.lower) else "["
+        hi = ")" if self.upper_open or not math.isfinite(self.upper) else "]"
+        a = _num(self.lower) if math.isfinite(self.lower) else "-inf"
+        b = _num(self.upper) if math.isfinite(self.upper) else "inf"
+        return f"{lo}{a}, {b}{hi}"
+
     def describe(self, name: str = "x", unit: str = "") -> str:
         """The domain as an inequality: ``0 < ET_Res_ratio < 1``, ``Kdrag ≥ 0 N·s/m``."""
         lo = "<" if self.lower_open else "≤"

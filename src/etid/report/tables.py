@@ -3,21 +3,81 @@ author's hand-tuned fits, and parameters across trials."""
 
 from __future__ import annotations
 
+import json
+import logging
+import os
 from pathlib import Path
 
 import pandas as pd
 
 from etid.errors import EtidError
+from etid.fitting.options import FitOptions
 from etid.fitting.result import FitResult
 from etid.paths import fits_dir
 
+log = logging.getLogger(__name__)
+
+
+def fit_kind(fit: FitResult) -> dict[str, object]:
+    """What must agree between fits in one table: the model options, bounds and budget."""
+    options = FitOptions.from_dict(fit.fit_options)
+    return {
+        "preset": fit.preset,
+        **{f"model.{k}": v for k, v in sorted(fit.model_options.items())},
+        "bounds": options.bounds,
+        "budget": "fast" if options.is_quick else "full",
+    }
+
+
+def describe_kind(kind: dict[str, object]) -> str:
+    return (
+        f"{kind.get('model.compartments')}-compartment {kind.get('model.split')}, preset "
+        f"{kind.get('preset')}, {kind.get('bounds')} bounds, {kind.get('budget')} budget"
+    )
+
 
 def load_fits(directory: Path | None = None) -> list[FitResult]:
+    """The saved fits of a folder (``<trial>.json``), every file read through
+    :class:`FitResult` (schema, checksum, types, domains).
+
+    A file that cannot be used is skipped with a warning naming it; fits of different kinds
+    (model options, bounds, budget: :func:`fit_kind`) are refused together, naming two files
+    that differ, so that no table mixes them.
+
+    Raises:
+        EtidError: the folder is missing or unreadable, holds no usable fit, or mixes kinds.
+    """
     d = directory or fits_dir()
+    if not d.is_dir():
+        raise EtidError(f"{d}: no such folder of fits (run `etid fit --all` first, or --fits-dir)")
+    if not os.access(d, os.R_OK | os.X_OK):
+        raise EtidError(f"{d}: cannot read the folder of fits (expected read permission)")
     files = sorted(d.glob("*.json"))
     if not files:
         raise EtidError(f"no fits in {d}: run `etid fit --all` first")
-    return [FitResult.load(f) for f in files]
+    fits: list[FitResult] = []
+    kinds: dict[str, tuple[Path, dict[str, object]]] = {}
+    for f in files:
+        try:
+            fit = FitResult.load(f)
+            kind = fit_kind(fit)
+        except EtidError as exc:
+            log.warning("skipped %s", exc)
+            continue
+        key = json.dumps(kind, sort_keys=True, default=str)
+        kinds.setdefault(key, (f, kind))
+        fits.append(fit)
+    if not fits:
+        raise EtidError(f"no usable fits in {d} (every file was skipped: see the warnings)")
+    if len(kinds) > 1:
+        (fa, ka), (fb, kb) = list(kinds.values())[:2]
+        diff = ", ".join(f"{k} {ka.get(k)} vs {kb.get(k)}" for k in ka if ka.get(k) != kb.get(k))
+        raise EtidError(
+            f"{d}: fits of different kinds in one folder: {fa.name} ({describe_kind(ka)}) and "
+            f"{fb.name} differ in {diff}: expected one kind per table (keep each kind in its "
+            "own folder, as `etid fit` does: fits/, fits/one/, ...)"
+        )
+    return fits
 
 
 def fits_frame(directory: Path | None = None) -> pd.DataFrame:
@@ -48,31 +108,12 @@ def fits_frame(directory: Path | None = None) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def fits_table(directory: Path | None = None, markdown: bool = False) -> str:
-    """The README's table of fits."""
+def fits_table(directory: Path | None = None, as_markdown: bool = False) -> str:
+    """The README's table of fits (4 significant figures)."""
     df = fits_frame(directory)
-    fmt = {
-        "P_kPa": "{:.2f}",
-        "flow_Lmin": "{:.2f}",
-        "L_mm": "{:.1f}",
-        "hand_P_kPa": "{:.2f}",
-        "hand_flow_Lmin": "{:.2f}",
-        "hand_L_mm": "{:.1f}",
-        "flow_gain": "{:.4f}",
-        "wall_s": "{:.0f}",
-    }
-    out = df.copy()
-    for c, f in fmt.items():
-        if c in out:
-            out[c] = out[c].map(lambda v, f=f: "" if pd.isna(v) else f.format(v))
-    if markdown:
-        cols = list(out.columns)
-        lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-        lines += [
-            "| " + " | ".join(str(v) for v in row) + " |" for row in out.itertuples(index=False)
-        ]
-        return "\n".join(lines)
-    return out.to_string(index=False)
+    if as_markdown:
+        return markdown(df)
+    return df.to_string(index=False, float_format=lambda v: f"{v:.4g}")
 
 
 def author_param_stats(data_dir: Path | None = None) -> pd.DataFrame:
