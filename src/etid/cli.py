@@ -568,7 +568,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
             _print_batch(args, done)
             saved = [r["trial"] for r in exc.rows if r.get("status") in ("fitted", "skipped")]
             print(
-                f"etid: interrupted: {len(saved)} fits saved in {out_dir}"
+                f"etid: interrupted: {len(saved)} fit{'' if len(saved) == 1 else 's'} saved "
+                f"in {out_dir}"
                 + (f" ({', '.join(saved)})" if saved else "")
                 + f"; {len(exc.pending)} not fitted"
                 + (f" ({', '.join(exc.pending)})" if exc.pending else "")
@@ -972,7 +973,10 @@ def _one_line(exc: BaseException) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or a usage error (one line, exit 2)
+        return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
     configure_logging(args.quiet, args.verbose)
     try:
         return int(args.func(args) or EXIT_OK)

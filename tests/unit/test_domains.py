@@ -210,7 +210,7 @@ def test_fixed_fit_values_refuse_outside(data: st.DataObject) -> None:
     refused(exc, repr(name))
 
 
-# ---- booleans are never numbers ---------------------------------------------------------------
+# ---- booleans are never numbers --------------------------------------------------------------
 def test_booleans_are_refused_by_every_reader(tmp_path: Path) -> None:
     cases = {
         "p.toml": "[parameters]\nPsource = true\n",
@@ -240,7 +240,7 @@ def test_model_must_be_a_table(tmp_path: Path) -> None:
     refused(exc, str(path), "model = 'two'", "compartments = 2")
 
 
-# ---- rig files: names are checked ----------------------------------------------------------------
+# ---- rig files: names are checked ------------------------------------------------------------
 def test_a_misspelt_rig_key_is_refused_with_a_suggestion(tmp_path: Path) -> None:
     rig = tmp_path / "rig.toml"
     rig.write_text("[known]\nET_radus = 0.0125\n")
@@ -253,7 +253,7 @@ def test_a_misspelt_rig_key_is_refused_with_a_suggestion(tmp_path: Path) -> None
     refused(exc, "known.flow_gain", "sensor parameter")
 
 
-# ---- inside a domain: the simulator stays finite -------------------------------------------------
+# ---- inside a domain: the simulator stays finite ---------------------------------------------
 OPTIONS = {
     "evtmod two": {"preset": "evtmod"},
     "evtmod one": {"preset": "evtmod", "compartments": 1},

@@ -3,7 +3,8 @@
 A trial is skipped unless ``force`` when its saved fit is *current*: the same data (sha256),
 the same fit options (digest), the same code (etid version and git commit) and every output
 present (the JSON and, when a figure is made, its PNG). A saved fit edited by hand (its
-checksum no longer matches) or unreadable is refitted with a warning. A saved fit of another
+checksum no longer matches) or unreadable is refitted with a warning, one without a checksum
+(written by an older etid) is refitted. A saved fit of another
 kind (model options, bounds or budget: :meth:`FitOptions.kind`) is never replaced silently:
 that needs ``force`` (the command line puts each kind in its own folder,
 :func:`out_dir_for`).
@@ -29,7 +30,7 @@ from typing import Any
 import pandas as pd
 from tqdm.auto import tqdm
 
-from etid._io import check_writable, code_version
+from etid._io import check_writable, code_version, read_json
 from etid.constants import KIND_EVERSION
 from etid.errors import EtidError
 from etid.fitting.options import FitOptions
@@ -107,7 +108,8 @@ def fit_status(
     if not path.is_file():
         return False, "not fitted yet"
     try:
-        saved = FitResult.load(path)
+        doc = read_json(path, FitResult.WHAT)
+        saved = FitResult.from_dict(doc, str(path))
         saved_options = FitOptions.from_dict(saved.fit_options)
     except EtidError as exc:
         log.warning("%s; refitting", exc)
@@ -126,6 +128,8 @@ def fit_status(
     code = _code_difference(saved.version)
     if code:
         return False, f"other code ({code})"
+    if "content_sha256" not in doc:
+        return False, "no checksum (written by an older etid: its content cannot be verified)"
     missing = [path.with_suffix(s).name for s in outputs if not path.with_suffix(s).is_file()]
     if missing:
         return False, "missing " + ", ".join(missing)
@@ -251,13 +255,14 @@ def _worker_init() -> None:
 
 
 def _stop(pool: ProcessPoolExecutor) -> None:
-    """Stop a pool's workers now (Ctrl-C: they ignore SIGINT)."""
+    """Stop a pool's workers now (Ctrl-C: they ignore SIGINT). The executor has no public way
+    to (Python 3.14 adds ``terminate_workers``): its worker processes are terminated."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
-    processes = getattr(pool, "_processes", None) or {}
-    for proc in list(processes.values()):
+    for proc in processes:
         proc.terminate()
-    for proc in list(processes.values()):
-        proc.join(timeout=5)
+    for proc in processes:
+        proc.join(timeout=10)
 
 
 def run_tasks(
