@@ -164,6 +164,46 @@ def test_a_hand_edited_fit_is_refitted_with_a_warning(
     assert FitResult.load(path).rmse["exact"].pressure_kPa != 0.001
 
 
+def test_a_fit_without_a_checksum_is_refitted(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], fake_fit: list[str]
+) -> None:
+    args = ("fit", "--trial", "demo", "--out-dir", str(tmp_path))
+    assert run(capsys, *args)[0] == 0
+    path = tmp_path / "demo.json"
+    d = json.loads(path.read_text())
+    del d["content_sha256"]  # as an older etid wrote it (or a hand that removed it)
+    path.write_text(json.dumps(d))
+    code, _, err = run(capsys, *args)
+    assert code == 0 and len(fake_fit) == 2 and "no checksum" in err
+
+
+def test_a_user_file_named_like_a_trial_is_fitted_under_its_own_id(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], fake_fit: list[str]
+) -> None:
+    import numpy as np
+    import pandas as pd
+
+    t = np.arange(150) * 0.02
+    grow = np.clip((t - 0.5) / 2.0, 0.0, 1.0)
+    csv = tmp_path / "tube1_t2.csv"
+    pd.DataFrame(
+        {
+            "time_sec": t,
+            "press_psi_1": 0.1 + 1.5 * grow,
+            "flow_lpm_1": 0.3 + 0.5 * grow,
+            "reel_lin_mm_1": -50 + 550 * grow,
+        }
+    ).to_csv(csv, index=False)
+    out = tmp_path / "fits"
+    code, stdout, err = run(capsys, "fit", "--data", str(csv), "--out-dir", str(out))
+    assert code == 0, err
+    (saved,) = out.glob("*.json")
+    assert saved.name.startswith("user-tube1_t2-") and not (out / "tube1_t2.json").exists()
+    assert fake_fit == [saved.stem]
+    assert "named like the recording of trial 'tube1_t2'" in err
+    assert "(a user's file)" in stdout
+
+
 # ---- reports go through SavedResult, per file, and never mix kinds ---------------------------
 def _broken(tmp_path: Path, name: str, change) -> Path:
     d = json.loads(TEMPLATE.read_text())

@@ -210,6 +210,23 @@ def test_fixed_fit_values_refuse_outside(data: st.DataObject) -> None:
     refused(exc, repr(name))
 
 
+@CHEAP
+@given(data=st.data())
+def test_command_line_values_refuse_outside(data: st.DataObject) -> None:
+    """``--param NAME=VALUE`` (the command line's reader) over a parameter set."""
+    import argparse
+
+    from etid.cli import _with_overrides
+    from etid.cli_common import name_value
+
+    name = data.draw(st.sampled_from(NAMES))
+    value = data.draw(outside(name).filter(lambda v: not isinstance(v, bool)))
+    args = argparse.Namespace(param=[name_value(f"{name}={value!r}")])
+    with pytest.raises(EtidError) as exc:
+        _with_overrides(ParameterSet({}), args)
+    refused(exc, "--param", repr(name))
+
+
 # ---- booleans are never numbers --------------------------------------------------------------
 def test_booleans_are_refused_by_every_reader(tmp_path: Path) -> None:
     cases = {

@@ -379,7 +379,8 @@ class FitResult(SavedResult):
 
         lines = [
             f"[[etid fit: {self.trial_id}]]",
-            f"  data      {self.data_file or '(synthetic)'}  sha256 {self.data_sha256[:12]}…",
+            f"  data      {self.data_file or self._unnamed_data()}  sha256 "
+            f"{self.data_sha256[:12]}…",
             f"  window    {self.window_s[0]:.3f} – {self.window_s[1]:.3f} s",
             f"  model     {self.model_options.get('compartments')}-compartment, split "
             f"{self.model_options.get('split')}, preset {self.preset}",
@@ -411,6 +412,12 @@ class FitResult(SavedResult):
             f"{(self.version.get('git_commit') or 'unknown')[:12]}"
         )
         return "\n".join(lines)
+
+    def _unnamed_data(self) -> str:
+        """What the data were when no lab file is named: a user's file or a synthetic trial."""
+        from etid.data.manifest import USER_ID_PREFIX
+
+        return "(a user's file)" if self.trial_id.startswith(USER_ID_PREFIX) else "(synthetic)"
 
     @classmethod
     def _upgrade(cls, d: dict[str, Any], version: int) -> dict[str, Any]:

@@ -268,7 +268,7 @@ def gain_report(
         from etid.report.figures.gain import gain_figure
 
         for p in gain_figure(table, figure, data_dir=data_dir):
-            print(f"wrote {p}")
+            log.info("wrote %s", p)
     return out
 
 
