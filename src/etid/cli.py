@@ -357,11 +357,13 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dt", type=positive_float, default=2.5e-4, metavar="S", help="step, s")
 
 
-def _summary_of(traj, args, out) -> dict:
+def _summary_of(traj, written, args, out) -> dict:
+    """What ``simulate --json`` prints: the rows and columns of what was (or would be) written
+    and the trajectory's end."""
     last = traj.iloc[-1]
     return {
-        "rows": len(traj),
-        "columns": list(traj.columns),
+        "rows": len(written),
+        "columns": list(written.columns),
         "t_end_s": float(traj["t"].iloc[-1]),
         "dt_s": args.dt,
         "out": str(out) if out else None,
@@ -429,7 +431,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         atomic_write_text(args.out, traj_out.to_csv(index=False))
         log.info("wrote %s (%d rows)", args.out, len(traj_out))
     if args.json:
-        emit(args, data=_summary_of(traj, args, args.out))
+        emit(args, data=_summary_of(traj, traj_out, args, args.out))
     elif not args.out:
         preview = [
             c
