@@ -212,7 +212,7 @@ def _check_one(path: Path, args: argparse.Namespace) -> dict:
     import tomllib
 
     from etid._io import read_text
-    from etid.data import check_recording, load_rig, read_recording
+    from etid.data import load_rig, read_recording
 
     suffix = path.suffix.lower()
     if suffix == ".csv":
@@ -226,9 +226,7 @@ def _check_one(path: Path, args: argparse.Namespace) -> dict:
             "t_end_s": trial.t_end_s,
             "rig": trial.rig,
             "warnings": list(trial.warnings),
-            "text": check_recording(path, rig=args.rig, data_dir=args.data_dir)
-            if not args.json
-            else "",
+            "text": trial.summary(),
         }
     text = read_text(path, "a recording (.csv), rig, parameter file or saved fit")
     doc = None

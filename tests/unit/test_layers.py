@@ -109,7 +109,6 @@ def test_every_layer_exists_or_is_planned() -> None:
         "etid.diagnose",
         "etid.tune",
         "etid.__main__",
-        "etid.cli_common",
     }
     for names in LAYERS:
         for name in names:
