@@ -8,13 +8,15 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from etid.constants import PRESET_EVTMOD
 from etid.errors import EtidError
-from etid.model.registry import BOUNDS_TABLE, BOUNDS_WIDE, NUISANCE_NAMES, REGISTRY
+from etid.model.options import preset
+from etid.model.registry import BOUNDS_TABLE, BOUNDS_WIDE, NUISANCE_NAMES, REGISTRY, check_value
 
 DEFAULT_FREE = (
     "Psource",
@@ -47,6 +49,15 @@ NOISE_FLOOR_FRACTION = 0.02
 """Noise level per signal = max(point-to-point noise, 2 % of the signal's range): the lab's
 files are processed (smoothed), so their point-to-point noise is far below what any model
 reaches, and would let one signal dominate."""
+
+
+QUICK_BUDGET: dict[str, Any] = {
+    "n_screen": 128,
+    "n_polish": 1,
+    "polish_maxfev": 300,
+    "stages": ((3.0, 5e-3, 1e-2, 40), (1.0, 3e-3, 6e-3, 20)),
+}
+"""The budget of a quick look (:meth:`FitOptions.quick`), besides its two starts."""
 
 
 @dataclass(frozen=True)
@@ -110,22 +121,106 @@ class FitOptions:
                 raise EtidError(f"nuisance parameter {n!r}: expected one of {NUISANCE_NAMES}")
         if self.bounds not in (BOUNDS_TABLE, BOUNDS_WIDE):
             raise EtidError(f"bounds {self.bounds!r}: expected table or wide")
-        if self.compartments not in (1, 2):
+        if self.compartments not in (1, 2) or isinstance(self.compartments, bool):
             raise EtidError(f"model {self.compartments!r}: expected one or two compartments")
+        self._check_budget()
+
+    def _check_budget(self) -> None:
+        """Counts, window, step and seed as a fit can use them: refused in one line, never
+        replaced by a default (``--starts 0``, ``--seed -1``, ``--t-end 0``)."""
+
+        def integer(name: str, lowest: int) -> int:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lowest:
+                raise EtidError(f"fit option {name} = {v!r}: expected an integer ≥ {lowest}")
+            return v
+
+        def number(name: str, ok, expected: str) -> None:
+            v = getattr(self, name)
+            good = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            if not good or not ok(v):
+                raise EtidError(f"fit option {name} = {v!r}: expected {expected}")
+
+        integer("seed", 0)
+        n_screen = integer("n_screen", 1)
+        if integer("n_starts", 1) > n_screen:
+            raise EtidError(
+                f"fit option n_starts = {self.n_starts}: expected at most n_screen = {n_screen} "
+                "(the starts are the best screened points)"
+            )
+        integer("n_polish", 0)
+        integer("n_burst_starts", 0)
+        integer("polish_maxfev", 1)
+        if integer("ipopt_print_level", 0) > 12:
+            raise EtidError(
+                f"fit option ipopt_print_level = {self.ipopt_print_level}: expected ≤ 12"
+            )
+        number("t_end_s", lambda v: v > 0, "a window end > 0 s")
+        number("dt_exact_s", lambda v: 0 < v <= 0.05, "a step in (0, 0.05] s")
+        number("noise_floor_fraction", lambda v: 0 <= v < 1, "a fraction in [0, 1)")
+        number("prior_weight", lambda v: v >= 0, "a weight ≥ 0")
+        number("min_threshold_gap_Pa", lambda v: v >= 0, "a pressure gap ≥ 0 Pa")
+        if not self.stages:
+            raise EtidError("fit option stages = (): expected at least one continuation stage")
+        for i, stage in enumerate(self.stages):
+            ok = len(stage) == 4 and all(
+                isinstance(x, int | float) and not isinstance(x, bool) and x > 0 for x in stage
+            )
+            if not ok or not isinstance(stage[3], int):
+                raise EtidError(
+                    f"fit option stages[{i}] = {stage!r}: expected (smoothing, mode time "
+                    "constant s, max step s, iterations), all > 0, iterations an integer"
+                )
+        for signal, w in self.weights:
+            if isinstance(w, bool) or not isinstance(w, int | float) or not (w >= 0):
+                raise EtidError(f"fit option weights.{signal} = {w!r}: expected a weight ≥ 0")
+        for n, v in self.fixed:
+            check_value(n, v, where="fit option fixed: ")
 
     @classmethod
     def quick(cls, **overrides: Any) -> FitOptions:
         """A quick look (``--fast``, ``$ETID_FAST``): fewer screened points, starts, stages
         and polish evaluations."""
-        kw: dict[str, Any] = dict(
-            n_screen=128,
-            n_starts=2,
-            n_polish=1,
-            polish_maxfev=300,
-            stages=((3.0, 5e-3, 1e-2, 40), (1.0, 3e-3, 6e-3, 20)),
-        )
+        kw: dict[str, Any] = {"n_starts": 2, **QUICK_BUDGET}
         kw.update(overrides)
         return cls(**kw)
+
+    @property
+    def is_quick(self) -> bool:
+        """The quick look's budget (screen, polish and stages of :meth:`quick`; any number
+        of starts)."""
+        return all(getattr(self, k) == v for k, v in QUICK_BUDGET.items())
+
+    def kind(self) -> dict[str, Any]:
+        """What makes fits comparable: the preset, compartments, split, bounds and budget
+        (fits of different kinds are kept in different folders and never mixed in a table)."""
+        return {
+            "preset": self.preset,
+            "compartments": self.compartments,
+            "split": self.split or preset(self.preset).split,
+            "bounds": self.bounds,
+            "budget": "fast" if self.is_quick else "full",
+        }
+
+    def variant(self) -> str:
+        """The folder of fits of this :meth:`kind` under the fits root (``fits/``): ``""`` for
+        the default, else its differences joined by ``-``: ``one`` (one compartment), the
+        preset (``seed``), the split, ``wide`` (bounds), ``fast`` (the quick budget).
+
+        >>> FitOptions(compartments=1).variant(), FitOptions.quick(bounds="wide").variant()
+        ('one', 'wide-fast')
+        """
+        k, default = self.kind(), FitOptions().kind()
+        parts = ["one"] if k["compartments"] == 1 else []
+        if k["preset"] != default["preset"]:
+            parts.append(k["preset"])
+        if k["split"] != preset(self.preset).split:
+            parts.append(k["split"].replace("_", "-"))
+        if k["bounds"] != default["bounds"]:
+            parts.append(k["bounds"])
+        if k["budget"] != default["budget"]:
+            parts.append(k["budget"])
+        return "-".join(parts)
 
     @property
     def weight(self) -> dict[str, float]:
