@@ -448,6 +448,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--markdown", action="store_true")
     _common(s)
     s.set_defaults(func=cmd_joint)
+    from etid.tune.cli import add_parser as add_tune_parser
+
+    add_tune_parser(sub)
     return p
 
 

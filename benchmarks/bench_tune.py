@@ -1,0 +1,195 @@
+"""Benchmark of ``etid tune``: latency from a slider move to the redrawn panels.
+
+Run from the repository root, in the project's environment::
+
+    python benchmarks/bench_tune.py              # writes benchmarks/results/tune.txt
+    python benchmarks/bench_tune.py --no-browser --no-save
+
+What it measures, on tube1_t4 (the built-in ``demo`` when the lab's data is absent) with the
+author's hand-tuned start, over the fit's 8 s window (the exact simulator: 32 000 steps of
+0.25 ms, every 20th recorded for the panels plus the trial's ~400 sample times):
+
+1. **server, compute**: :meth:`Backend.simulate` (exact simulator + RMSE as etid fit scores it);
+2. **server, callback**: a slider's value set on the page attached to a Bokeh document, to the
+   panels' sources and the RMSE read-out replaced (Panel's watchers, the exact simulator,
+   the new columns, the Bokeh models' change events);
+3. **server, message**: serialising that change as the PATCH-DOC message the server sends;
+4. **browser round trip** (headless Chromium driven by Playwright, the page served on
+   127.0.0.1): from setting the slider model's value in the page, as dragging its handle
+   does, to the second animation frame after the new simulation arrived (the frame that
+   shows it).
+
+Each is timed over ``--moves`` slider positions swept back and forth across Psource's and
+PBA_static's Table 1 ranges; medians and 90th percentiles are reported against the target
+of 50 ms (median). The output is printed and, unless ``--no-save``, written to
+``benchmarks/results/tune.txt`` (overwritten).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt_
+import os
+import platform
+import time
+from pathlib import Path
+
+import bokeh
+import numpy as np
+import panel as pn
+from bokeh.document import Document
+from bokeh.protocol import Protocol
+
+from etid import __version__
+from etid.tune import browser, scales
+from etid.tune._etid import EtidError, open_backend
+from etid.tune.app import TuneApp, serve
+from etid.tune.cli import free_port
+
+TARGET_MS = 50.0
+RESULTS = Path(__file__).resolve().parent / "results" / "tune.txt"
+PARAMETERS = ("Psource", "PBA_static")
+
+
+def sweep(app: TuneApp, name: str, n: int) -> list[float]:
+    """``n`` slider positions across 90 % of a parameter's range, back and forth (no two
+    consecutive positions equal)."""
+    a, b = scales.position_range(app.specs[name])
+    half = np.linspace(a + 0.05 * (b - a), b - 0.05 * (b - a), max(3, n // 2 + 1))
+    cycle = np.concatenate([half, half[-2:0:-1]])
+    return [float(u) for u in np.resize(cycle, n)]
+
+
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def stats(t_ms: list[float]) -> tuple[float, float, float]:
+    a = np.asarray(t_ms)
+    return float(np.median(a)), float(np.percentile(a, 90)), float(a.max())
+
+
+def server_side(trial: str, moves: int) -> tuple[dict[str, list[float]], str]:
+    backend = open_backend(trial=trial)
+    app = TuneApp(backend, auto_poll=False)
+    doc = Document()
+    doc.add_root(app.view().get_root(doc))
+    events: list = []
+    doc.on_change(lambda event: events.append(event))
+    protocol = Protocol()
+    out: dict[str, list[float]] = {"compute": [], "callback": [], "message": []}
+    for name in PARAMETERS:
+        slider = app.sliders[name]
+        positions = sweep(app, name, moves)
+        slider.value = positions[1]  # warm-up, away from the first position
+        for u in positions:
+            values = {**app.values, name: scales.from_position(app.specs[name], u)}
+            t0 = time.perf_counter()
+            backend.simulate(values)
+            out["compute"].append(1e3 * (time.perf_counter() - t0))
+            events.clear()
+            t0 = time.perf_counter()
+            slider.value = u
+            out["callback"].append(1e3 * (time.perf_counter() - t0))
+            t0 = time.perf_counter()
+            msg = protocol.create("PATCH-DOC", list(events))
+            _ = (msg.header_json, msg.metadata_json, msg.content_json, list(msg.buffers))
+            out["message"].append(1e3 * (time.perf_counter() - t0))
+    n_rows = len(app.panels.sim.data["t"])
+    return out, f"{backend.describe()}; panels' simulation source: {n_rows} rows × 13 columns"
+
+
+def browser_side(trial: str, moves: int) -> list[float] | str:
+    reason = browser.missing()
+    if reason is not None:
+        return reason
+    backend = open_backend(trial=trial)
+    port = free_port()
+    server = serve(backend, port=port, show=False, threaded=True)
+    try:
+        times: list[float] = []
+        with browser.page(f"http://127.0.0.1:{port}/") as pg:
+            probe = TuneApp(backend, auto_poll=False)
+            for name in PARAMETERS:
+                positions = sweep(probe, name, moves)
+                browser.round_trips(pg, name, positions[-3:])  # warm-up
+                times += browser.round_trips(pg, name, positions)
+        return times
+    finally:
+        server.stop()
+
+
+def main(argv: list[str] | None = None) -> str:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--trial", default="tube1_t4")
+    ap.add_argument("--moves", type=int, default=100, help="slider moves per parameter")
+    ap.add_argument("--no-browser", action="store_true", help="server side only")
+    ap.add_argument("--no-save", action="store_true", help="print only")
+    args = ap.parse_args(argv)
+    trial = args.trial
+    try:
+        open_backend(trial=trial)
+    except EtidError:
+        trial = "demo"
+    pn.extension()
+    server, what = server_side(trial, args.moves)
+    rows = [
+        ("server: `Backend.simulate` (exact simulator + RMSE)", server["compute"]),
+        ("server: slider value → sources and read-out replaced", server["callback"]),
+        ("server: PATCH-DOC message serialised", server["message"]),
+    ]
+    if args.no_browser:
+        browser_times: list[float] | str = "not run (--no-browser)"
+    else:
+        browser_times = browser_side(trial, args.moves)
+    if isinstance(browser_times, list):
+        rows.append(("browser round trip: slider → server → redraw painted", browser_times))
+
+    n = 2 * args.moves
+    lines = [
+        "# etid tune: latency from a slider move to the redraw",
+        "",
+        f"trial {trial}: {what}",
+        f"{n} slider moves ({args.moves} each across {' and '.join(PARAMETERS)}); target: "
+        f"median ≤ {TARGET_MS:g} ms from slider event to redraw",
+        "",
+        "| stage | median [ms] | p90 [ms] | max [ms] |",
+        "| --- | ---: | ---: | ---: |",
+    ]
+    for label, t in rows:
+        med, p90, mx = stats(t)
+        lines.append(f"| {label} | {med:.2f} | {p90:.2f} | {mx:.1f} |")
+    if isinstance(browser_times, str):
+        lines += ["", f"browser round trip: {browser_times}"]
+    else:
+        med = stats(browser_times)[0]
+        verdict = "meets" if med <= TARGET_MS else "MISSES"
+        lines += [
+            "",
+            f"browser round trip median {med:.1f} ms: {verdict} the {TARGET_MS:g} ms target",
+        ]
+    lines += [
+        "",
+        f"environment: {cpu_name()}, {os.cpu_count()} logical CPUs; Python "
+        f"{platform.python_version()}, numpy {np.__version__}, panel {pn.__version__}, bokeh "
+        f"{bokeh.__version__}; browser: {browser.chromium_path() or 'none'} (headless, "
+        f"software rendering); etid {__version__}; "
+        f"{dt_.datetime.now().astimezone():%Y-%m-%d %H:%M %Z}",
+    ]
+    text = "\n".join(lines) + "\n"
+    print(text, end="")
+    if not args.no_save:
+        RESULTS.parent.mkdir(parents=True, exist_ok=True)
+        RESULTS.write_text(text)
+        print(f"\nwrote {RESULTS}")
+    return text
+
+
+if __name__ == "__main__":
+    main()
