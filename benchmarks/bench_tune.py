@@ -138,6 +138,7 @@ def main(argv: list[str] | None = None) -> str:
     except EtidError:
         trial = "demo"
     pn.extension()
+    load_before = os.getloadavg()
     server, what = server_side(trial, args.moves)
     rows = [
         ("server: `Backend.simulate` (exact simulator + RMSE)", server["compute"]),
@@ -151,6 +152,7 @@ def main(argv: list[str] | None = None) -> str:
     if isinstance(browser_times, list):
         rows.append(("browser round trip: slider → server → redraw painted", browser_times))
 
+    load_after = os.getloadavg()
     n = 2 * args.moves
     lines = [
         "# etid tune: latency from a slider move to the redraw",
@@ -176,6 +178,9 @@ def main(argv: list[str] | None = None) -> str:
         ]
     lines += [
         "",
+        f"load average (1 min) before/after: {load_before[0]:.2f} / {load_after[0]:.2f} on "
+        f"{os.cpu_count()} CPUs (the machine is shared: other processes' load slows the "
+        "browser's redraw most)",
         f"environment: {cpu_name()}, {os.cpu_count()} logical CPUs; Python "
         f"{platform.python_version()}, numpy {np.__version__}, panel {pn.__version__}, bokeh "
         f"{bokeh.__version__}; browser: {browser.chromium_path() or 'none'} (headless, "

@@ -63,6 +63,18 @@ def test_moving_a_slider_redraws_the_panels_and_the_rmse(url: str, tmp_path: Pat
         )
         expect(pg.get_by_text("Step 2 of 5: Adjust stop-start thresholds.")).to_be_visible()
 
+        # the live lines sit on Bokeh's overlay layer, clipped to their frames like the rest
+        clipped = pg.evaluate(
+            """() => { const out = []; const visit = (v) => { if (v == null) return;
+                 if (v.model && String(v.model.name).startsWith('tune-panel-'))
+                   for (const r of v.computed_renderer_views)
+                     if (r.model.level === 'overlay' && r.model.type === 'GlyphRenderer')
+                       out.push(r.needs_clip);
+                 for (const c of v.child_views ?? []) visit(c); };
+               for (const root of Bokeh.index) visit(root); return out; }"""
+        )
+        assert len(clipped) >= 14 and all(clipped)
+
         rmse_before = pressure_rmse(pg)
         sim_before = browser.sim_data(pg, "P")
         panel = pg.locator(".tune-panel-pressure")
@@ -85,6 +97,8 @@ def test_moving_a_slider_redraws_the_panels_and_the_rmse(url: str, tmp_path: Pat
         pg.wait_for_timeout(500)  # the redraw's frame
         assert panel.screenshot() != pixels_before
 
+        pg.mouse.move(5, 5)  # no slider tooltip in the picture
+        pg.wait_for_timeout(300)
         shot = tmp_path / "tune.png"
         pg.screenshot(path=str(shot), full_page=True)
         assert shot.stat().st_size > 50_000  # a full page, not a blank one

@@ -21,7 +21,7 @@ from etid.cli import main
 from etid.params import REGISTRY
 from etid.problem import DEFAULT_FREE, DEFAULT_NUISANCE
 from etid.tune import scales
-from etid.tune._etid import FIT_FULL, FIT_LOCAL, open_backend, read_intervals
+from etid.tune._etid import FIT_FULL, FIT_LOCAL, FIT_POLISH, open_backend, read_intervals
 from etid.tune.app import TuneApp
 from etid.tune.fitjob import FINISHED, RUNNING, STOPPED
 from etid.tune.panels import HIGHLIGHT_COLOR, sim_columns
@@ -301,14 +301,17 @@ def test_intervals_are_drawn_on_their_sliders(tmp_path: Path) -> None:
 
 
 # ---- fit from here ----------------------------------------------------------------------------
-def test_fit_from_here_moves_the_sliders_to_its_result(app) -> None:
+@pytest.mark.parametrize("kind", [FIT_POLISH, FIT_LOCAL])
+def test_fit_from_here_moves_the_sliders_to_its_result(app, kind: str) -> None:
     app.set_values(Psource=1.25e5, PBA_static=1.13e5, Kdrag=2.0)
     before = dict(app.values)
     cost_before = app.run.cost
-    job = app.start_fit(FIT_LOCAL)
+    job = app.start_fit(kind)
     assert job is not None and app.fit_button.disabled and not app.stop_button.disabled
-    assert app.start_fit(FIT_LOCAL) is job  # one fit at a time
-    assert job.spec.options.n_screen == 0 and job.spec.start["Psource"] == 1.25e5
+    assert app.start_fit(kind) is job  # one fit at a time
+    assert job.spec.values == before  # from here
+    if kind == FIT_LOCAL:
+        assert job.spec.options.n_screen == 0 and job.spec.start["Psource"] == 1.25e5
     state = RUNNING
     for _ in range(1200):
         state = app.poll_fit()
@@ -317,6 +320,7 @@ def test_fit_from_here_moves_the_sliders_to_its_result(app) -> None:
         job.wait(0.1)
     assert state == FINISHED, job.error
     assert len(job.lines) >= 3  # progress lines reached the page
+    assert job.lines[-1] in app.fit_log.object
     fitted = job.result["values"]
     assert set(fitted) == set(app.specs)
     for name, value in fitted.items():
@@ -373,3 +377,41 @@ def test_the_page_displays_in_a_notebook(app) -> None:
     bundle = app._repr_mimebundle_()
     data = bundle[0] if isinstance(bundle, tuple) else bundle
     assert any("holoviews_exec" in k or k == "text/html" for k in data)
+
+
+# ---- starts from the lab's data: a saved fit, a user's file -------------------------------------
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.data
+def test_a_saved_fit_reproduces_its_recorded_rmse(data_dir: Path) -> None:
+    from etid.results import FitResult
+
+    path = REPO / "fits" / "tube1_t4.json"
+    fit = FitResult.load(path)
+    backend = open_backend(fit=str(path), data_dir=str(data_dir))
+    assert backend.free == tuple(fit.free)
+    assert backend.start_values == pytest.approx(
+        {**{n: fit.parameters[n] for n in fit.free}, **fit.nuisance}, rel=1e-12
+    )
+    run = backend.simulate(backend.start_values)
+    assert run.rmse == pytest.approx(fit.rmse["exact"], rel=1e-9)
+
+
+@pytest.mark.data
+def test_a_users_recording_with_a_rig(tmp_path: Path, data_dir: Path) -> None:
+    import shutil
+
+    from etid.trials import load_trial
+
+    src = load_trial("tube1_t4", data_dir).path
+    mine = tmp_path / "my_run.csv"
+    shutil.copyfile(src, mine)
+    backend = open_backend(data=str(mine), rig=str(REPO / "experiments" / "rig.toml"))
+    assert backend.trial_id == "my_run"
+    assert "registry" in backend.start_label  # no hand-tuned set for a user's file
+    assert backend.base["Vhousing"] == pytest.approx(1.26e-3)  # the rig's known value
+    app = TuneApp(backend, auto_poll=False)
+    cells = rmse_cells(app)
+    app.set_values(Psource=1.3e5)
+    assert rmse_cells(app) != cells

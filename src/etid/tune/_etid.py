@@ -58,7 +58,10 @@ from etid.sensors import author_nuisance, nuisance_values
 
 __all__ = [
     "BOUNDS_KINDS",
+    "FIT_FULL",
     "FIT_KINDS",
+    "FIT_LOCAL",
+    "FIT_POLISH",
     "MODE_LABELS",
     "PRESETS",
     "SIGNALS",
@@ -81,12 +84,16 @@ DENSE_EVERY = 20
 """The panels' trajectory keeps every 20th step of the exact simulator (5 ms at its 0.25 ms
 step): fine enough for a burst, small enough to redraw at once."""
 
+FIT_POLISH = "polish"
 FIT_LOCAL = "local"
 FIT_FULL = "full"
 FIT_KINDS = {
-    FIT_LOCAL: "quick local fit from the slider values (etid fit's quick options, no "
-    "screening: one multiple-shooting start at your values, two smoothing stages, "
-    "Nelder–Mead polish on the exact simulator; ~10 s)",
+    FIT_POLISH: "polish from the slider values: etid fit's last stage, Nelder–Mead on the exact "
+    "simulator over the free parameters and t_start, flow gain and offsets in closed form; it "
+    "keeps the behaviour you tuned (bursts) and lowers the weighted cost shown; ~2–5 s",
+    FIT_LOCAL: "quick fit from the slider values (etid fit's quick options without screening: "
+    "one multiple-shooting start at your values, two smoothing stages, then the polish; the "
+    "smooth model may trade bursts for steady growth; ~10 s)",
     FIT_FULL: "full etid fit (as `etid fit`: 512 screened points of which your values are "
     "one, 4 starts, 3 stages, polish and bursting starts; ~30–60 s)",
 }
@@ -185,6 +192,13 @@ _RUN_COLUMNS = {
 
 
 # ---- fits from the page -------------------------------------------------------------------
+POLISH_MAXFEV = 2000
+"""Exact-simulator evaluations of "polish from here" (about 1 ms each)."""
+POLISH_ROUNDS = 4
+"""The polish runs as this many Nelder–Mead rounds, each from the last one's best point (a
+restart also un-sticks a collapsed simplex), with a progress line after each."""
+
+
 @dataclass(frozen=True)
 class FitJobSpec:
     """Everything a fit in another process needs (picklable)."""
@@ -195,11 +209,17 @@ class FitJobSpec:
     base: ParameterSet
     start: ParameterSet
     kind: str
+    values: dict[str, float]
+    """The slider values the fit starts from (free and nuisance, SI)."""
     data_dir: str | None = None
+    polish_maxfev: int = POLISH_MAXFEV
+    polish_rounds: int = POLISH_ROUNDS
 
     @property
     def expected_messages(self) -> int:
         """How many progress lines the fit prints (for a progress bar; approximate)."""
+        if self.kind == FIT_POLISH:
+            return 1 + self.polish_rounds
         o = self.options
         n = 1 + o.n_starts + (1 if o.reweight else 0) + len(o.stages) - 1
         if o.polish:
@@ -218,7 +238,7 @@ def _fit_options(kind: str, model: ModelOptions, preset: str, bounds: str, t_end
     }
     if kind == FIT_LOCAL:
         return FitOptions.quick(n_screen=0, n_starts=1, n_burst_starts=0, **common)
-    if kind == FIT_FULL:
+    if kind in (FIT_FULL, FIT_POLISH):
         return FitOptions(**common)
     raise EtidError(f"fit kind {kind!r}: expected one of {', '.join(FIT_KINDS)}")
 
@@ -226,12 +246,14 @@ def _fit_options(kind: str, model: ModelOptions, preset: str, bounds: str, t_end
 def run_fit_job(spec: FitJobSpec, progress: Callable[[str], None]) -> dict[str, Any]:
     """Run etid's fit for a :class:`FitJobSpec` (call it in a worker process).
 
-    Returns ``{"values": {name: SI value} (free and nuisance), "rmse": {...}, "summary":
-    text, "wall_time_s": s}``.
+    Returns ``{"values": {name: SI value} (free and nuisance), "rmse": {...} (exact
+    simulator, as the read-out), "summary": text, "wall_time_s": s}``.
     """
+    problem = FitProblem(spec.trial, spec.options, spec.model_options, spec.base, start=spec.start)
+    if spec.kind == FIT_POLISH:
+        return _polish_job(problem, spec, progress)
     from etid.fit import fit
 
-    problem = FitProblem(spec.trial, spec.options, spec.model_options, spec.base, start=spec.start)
     result = fit(problem, progress, spec.data_dir)
     values = {n: float(result.parameters[n]) for n in result.free}
     values.update({n: float(v) for n, v in result.nuisance.items()})
@@ -240,6 +262,38 @@ def run_fit_job(spec: FitJobSpec, progress: Callable[[str], None]) -> dict[str, 
         "rmse": dict(result.rmse["exact"]),
         "summary": result.summary(),
         "wall_time_s": float(result.wall_time_s),
+    }
+
+
+def _polish_job(
+    problem: FitProblem, spec: FitJobSpec, progress: Callable[[str], None]
+) -> dict[str, Any]:
+    """etid fit's polish (:func:`etid.fit.polish`) from the slider values, in rounds."""
+    import time
+
+    from etid.fit import polish
+
+    t0 = time.perf_counter()
+    values = {k: float(v) for k, v in spec.values.items()}
+    cost = problem.evaluate(values, profile=False)[0]
+    progress(f"start: weighted cost {cost:.4g} (exact simulator)")
+    per_round = max(20, spec.polish_maxfev // spec.polish_rounds)
+    for k in range(spec.polish_rounds):
+        r = polish(problem, values, per_round)
+        if r["cost"] <= cost:
+            values, cost = {**values, **r["values"]}, float(r["cost"])
+        progress(
+            f"polish {k + 1}/{spec.polish_rounds} (Nelder–Mead, exact simulator): weighted cost "
+            f"{cost:.4g} after {r['nfev']} evaluations ({r['wall_time_s']:.1f} s)"
+        )
+    keep = set(problem.free) | set(problem.nuisance)
+    values = {k: float(v) for k, v in values.items() if k in keep}
+    rmse = problem.exact_scores(values).as_dict()
+    return {
+        "values": values,
+        "rmse": rmse,
+        "summary": f"polish from the slider values: weighted cost {cost:.4g}",
+        "wall_time_s": time.perf_counter() - t0,
     }
 
 
@@ -392,7 +446,7 @@ class Backend:
         return {k: float(nu[k]) for k in ("flow_gain", "P_offset", "L_offset") if k in self.specs}
 
     # ---- fits, files ------------------------------------------------------------------------
-    def fit_job(self, values: Mapping[str, float], kind: str = FIT_LOCAL) -> FitJobSpec:
+    def fit_job(self, values: Mapping[str, float], kind: str = FIT_POLISH) -> FitJobSpec:
         """What "Fit from here" runs: etid's fit (``kind`` in :data:`FIT_KINDS`) from the
         values, with this backend's known values, model options, bounds and window."""
         vals = {**self.start_values, **values}
@@ -407,6 +461,7 @@ class Backend:
             base=start,
             start=start,
             kind=kind,
+            values={k: float(vals[k]) for k in self.specs},
             data_dir=self.data_dir,
         )
 

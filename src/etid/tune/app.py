@@ -31,8 +31,10 @@ from bokeh.models import CustomJSTickFormatter
 
 from etid.tune import scales
 from etid.tune._etid import (
+    FIT_FULL,
     FIT_KINDS,
     FIT_LOCAL,
+    FIT_POLISH,
     SIGNALS,
     Backend,
     EtidError,
@@ -42,7 +44,7 @@ from etid.tune._etid import (
     open_backend,
 )
 from etid.tune.fitjob import ERROR, FINISHED, RUNNING, STOPPED, FitJob
-from etid.tune.panels import HIGHLIGHT_COLOR, HIGHLIGHT_FILL, LAYOUT, SixPanels
+from etid.tune.panels import CLIP_OVERLAYS_JS, HIGHLIGHT_COLOR, HIGHLIGHT_FILL, LAYOUT, SixPanels
 from etid.tune.steps import DONE, SEED_INTRO, SKIPPED, STEPS, Guide, Step
 
 SIDEBAR_WIDTH = 390
@@ -67,12 +69,19 @@ _PLAIN_STYLE = {
     "border-left": "4px solid transparent",
     "border-radius": "4px",
 }
-CSS = """
-.tune-rmse table { border-collapse: collapse; font-size: 12px; }
-.tune-rmse td, .tune-rmse th { padding: 1px 6px; text-align: right; }
-.tune-rmse th { color: #555; font-weight: 600; }
+RMSE_CSS = """
+table { border-collapse: collapse; font-size: 12px; }
+td, th { padding: 1px 6px; text-align: right; }
+th { color: #555; font-weight: 600; }
 .tune-better { color: #1a7f37; } .tune-worse { color: #b42318; }
 """
+
+
+class ClipOverlays(pn.custom.JSComponent):
+    """An invisible component whose JavaScript clips the panels' live lines to their frames
+    (:data:`etid.tune.panels.CLIP_OVERLAYS_JS`)."""
+
+    _esm = CLIP_OVERLAYS_JS
 
 
 class LiveSlider(pn.widgets.FloatSlider):
@@ -190,7 +199,12 @@ class TuneApp:
             )
         # fixed sizes: a new read-out or slider label must not re-lay out the page
         self.rmse_pane = pn.pane.HTML(
-            "", css_classes=["tune-rmse"], margin=(0, 8), width=520, height=172
+            "",
+            css_classes=["tune-rmse"],
+            margin=(0, 8),
+            width=520,
+            height=172,
+            stylesheets=[RMSE_CSS],  # once: a <style> in the content would restyle the page
         )
         self.guide_pane = pn.pane.HTML("", css_classes=["tune-guide"], sizing_mode="stretch_width")
         self.step_list = pn.pane.HTML("", css_classes=["tune-steps"], sizing_mode="stretch_width")
@@ -204,9 +218,9 @@ class TuneApp:
         self.restart_button.on_click(lambda _: self._guide_action(self.guide.restart))
 
         self.fit_kind = pn.widgets.RadioButtonGroup(
-            options={"quick, from here": FIT_LOCAL, "full etid fit": "full"},
-            value=FIT_LOCAL,
-            width=230,
+            options={"polish": FIT_POLISH, "quick fit": FIT_LOCAL, "full etid fit": FIT_FULL},
+            value=FIT_POLISH,
+            width=300,
         )
         self.fit_button = pn.widgets.Button(
             label="Fit from here", color="success", width=120, css_classes=["tune-fit"]
@@ -346,7 +360,6 @@ class TuneApp:
             else ""
         )
         self.rmse_pane.object = (
-            f"<style>{CSS}</style>"
             '<div style="font-size:12px;font-weight:600">RMSE against the data '
             '<span style="font-weight:400;color:#555">(as etid fit scores it)</span></div>'
             "<table><tr><th></th><th>now</th><th>start</th><th></th></tr>"
@@ -403,7 +416,7 @@ class TuneApp:
             row.styles = dict(_HIGHLIGHT_STYLE if name in focus else _PLAIN_STYLE)
 
     # ---- fits -------------------------------------------------------------------------------
-    def start_fit(self, kind: str = FIT_LOCAL) -> FitJob | None:
+    def start_fit(self, kind: str = FIT_POLISH) -> FitJob | None:
         """Start etid's fit from the current values in a worker process."""
         if self.fit_job is not None and self.fit_job.state == RUNNING:
             return self.fit_job
@@ -523,7 +536,8 @@ class TuneApp:
             margin=0,
         )
         key = pn.pane.HTML(self.panels.key, width=1100, margin=(4, 10, 0, 10))
-        self._view = pn.Row(sidebar, pn.Column(pn.Row(guide, actions), key, grid))
+        clip = ClipOverlays(width=0, height=0, margin=0)
+        self._view = pn.Row(sidebar, pn.Column(pn.Row(guide, actions), key, grid, clip))
         return self._view
 
     def _repr_mimebundle_(self, include: Any = None, exclude: Any = None) -> Any:

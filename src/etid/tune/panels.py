@@ -61,6 +61,47 @@ BREAKAWAY_STYLE = {"line_color": BREAKAWAY_COLOR, "line_dash": "dashed", "line_w
 STUCK_STYLE = {"line_color": STUCK_COLOR, "line_dash": "dashed", "line_width": 1.2}
 CRUMPLE_STYLE = {"line_color": CRUMPLE_COLOR, "line_dash": "dotted", "line_width": 1.2}
 MODE_STYLE = {"line_color": MODE_COLOR, "line_width": 1.0, "line_alpha": 0.8}
+LIVE = "overlay"
+"""Bokeh level of everything a slider move redraws (the simulation, the load line): BokehJS
+then repaints only its overlay layer, and the axes, grids, data and start lines stay as
+drawn (a third less time per redraw, benchmarks/bench_tune.py). BokehJS does not clip
+overlay glyphs to the plot frame by itself: :data:`CLIP_OVERLAYS_JS` makes it."""
+
+CLIP_OVERLAYS_JS = """
+export function render({ model }) {
+  // Clip glyphs drawn on Bokeh's overlay layer to the plot frame, as glyph-level ones are
+  // (etid.tune.panels.LIVE), then repaint the tuner's panels once.
+  try {
+    const { GlyphRendererView } = Bokeh.require("models/renderers/glyph_renderer")
+    const proto = GlyphRendererView.prototype
+    if (!Object.prototype.hasOwnProperty.call(proto, "needs_clip")) {
+      Object.defineProperty(proto, "needs_clip", { get() { return true }, configurable: true })
+    }
+    const collect = (view, found) => {
+      if (view == null) { return }
+      const name = view.model != null ? view.model.name : null
+      if (typeof name === "string" && name.startsWith("tune-panel-")) { found.push(view) }
+      for (const child of view.child_views ?? []) { collect(child, found) }
+    }
+    // the panels may be built after this component: repaint them once all six are there
+    let tries = 0
+    const timer = setInterval(() => {
+      const found = []
+      for (const root of Bokeh.index) { collect(root, found) }
+      if (found.length >= 6 || ++tries > 150) {
+        clearInterval(timer)
+        for (const view of found) { view.request_paint() }
+      }
+    }, 200)
+  } catch (error) {
+    console.warn("etid tune: overlay glyphs not clipped to their frames", error)
+  }
+  return document.createElement("span")
+}
+"""
+"""A Panel ``JSComponent`` body (see :mod:`etid.tune.app`) that patches BokehJS so that
+renderers of every level are clipped to their frame (glyph renderers at the ``glyph``
+level already are: nothing changes for them)."""
 PANEL_WIDTH = 540
 PANEL_HEIGHT = 300
 TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
@@ -230,28 +271,28 @@ class SixPanels:
         f = self._figure(PANEL_PHASE, "source flow [L/min]", "pressure [kPa gauge]", time=False)
         f.line("flow", "P", source=data, **data_kw)
         f.line("flow", "P", source=start, **start_kw)
-        f.line("flow", "P", source=sim, **sim_kw)
-        f.line("x", "y", source=self.load_line, **LOAD_LINE_STYLE)
+        f.line("flow", "P", source=sim, **sim_kw, level=LIVE)
+        f.line("x", "y", source=self.load_line, level=LIVE, **LOAD_LINE_STYLE)
 
         f = self._figure(PANEL_FLOW, t_label, "source flow [L/min] (data ÷ flow gain)")
         f.line("t", "flow", source=data, **data_kw)
         f.line("t", "flow", source=start, **start_kw)
-        f.line("t", "flow", source=sim, **sim_kw)
+        f.line("t", "flow", source=sim, **sim_kw, level=LIVE)
 
         f = self._figure(PANEL_PRESSURE, t_label, "pressure [kPa gauge] (data − P_offset)")
         f.line("t", "P", source=data, **data_kw)
         f.line("t", "P", source=start, **start_kw)
         if self.two:
-            f.line("t", "P_other", source=sim, **OTHER_COMPARTMENT_STYLE)
-        f.line("t", "P", source=sim, **sim_kw)
-        f.line("t", "P_ba", source=sim, **BREAKAWAY_STYLE)
-        f.line("t", "P_st", source=sim, **STUCK_STYLE)
+            f.line("t", "P_other", source=sim, **OTHER_COMPARTMENT_STYLE, level=LIVE)
+        f.line("t", "P", source=sim, **sim_kw, level=LIVE)
+        f.line("t", "P_ba", source=sim, **BREAKAWAY_STYLE, level=LIVE)
+        f.line("t", "P_st", source=sim, **STUCK_STYLE, level=LIVE)
 
         f = self._figure(PANEL_LENGTH, t_label, "length [mm] (data − L_offset)")
         f.line("t", "L", source=data, **data_kw)
         f.line("t", "L", source=start, **start_kw)
-        f.line("t", "L", source=sim, **sim_kw)
-        f.line("t", "Lc", source=sim, **CRUMPLE_STYLE)
+        f.line("t", "L", source=sim, **sim_kw, level=LIVE)
+        f.line("t", "Lc", source=sim, **CRUMPLE_STYLE, level=LIVE)
 
         f = self._figure(PANEL_VOLUMES, t_label, "volume [L]")
         f.extra_y_ranges = {"mode": Range1d(-0.4, 4.6)}
@@ -260,16 +301,16 @@ class SixPanels:
         mode_axis.major_label_overrides = {k: v for k, v in MODE_LABELS.items()}
         mode_axis.major_label_text_font_size = "7pt"
         f.add_layout(mode_axis, "right")
-        f.line("t", "V_et", source=sim, **sim_kw)
+        f.line("t", "V_et", source=sim, **sim_kw, level=LIVE)
         if self.two:
-            f.line("t", "V_C2", source=sim, line_dash="dashed", **sim_kw)
-        f.line("t", "V_C1", source=sim, line_dash="dashdot", **sim_kw)
-        f.step("t", "mode", source=sim, mode="after", y_range_name="mode", **MODE_STYLE)
+            f.line("t", "V_C2", source=sim, line_dash="dashed", **sim_kw, level=LIVE)
+        f.line("t", "V_C1", source=sim, line_dash="dashdot", **sim_kw, level=LIVE)
+        f.step("t", "mode", source=sim, mode="after", y_range_name="mode", **MODE_STYLE, level=LIVE)
 
         f = self._figure(PANEL_VELOCITY, t_label, "growth velocity [mm/s]")
         f.line("t", "v", source=data, **data_kw)
         f.line("t", "v", source=start, **start_kw)
-        f.line("t", "v", source=sim, **sim_kw)
+        f.line("t", "v", source=sim, **sim_kw, level=LIVE)
 
     # ---- updates ------------------------------------------------------------------------------
     def update_run(self, run: Run) -> None:
