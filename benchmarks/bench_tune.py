@@ -7,7 +7,7 @@ Run from the repository root, in the project's environment::
 
 What it measures, on tube1_t4 (the built-in ``demo`` when the lab's data is absent) with the
 author's hand-tuned start, over the fit's 8 s window (the exact simulator: 32 000 steps of
-0.25 ms, every 20th recorded for the panels plus the trial's ~400 sample times):
+0.25 ms, every 40th recorded for the panels plus the trial's ~400 sample times):
 
 1. **server, compute**: :meth:`Backend.simulate` (exact simulator + RMSE as etid fit scores it);
 2. **server, callback**: a slider's value set on the page attached to a Bokeh document, to the
@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt_
+import math
 import os
 import platform
 import time
@@ -105,7 +106,10 @@ def server_side(trial: str, moves: int) -> tuple[dict[str, list[float]], str]:
     return out, f"{backend.describe()}; panels' simulation source: {n_rows} rows × 13 columns"
 
 
-def browser_side(trial: str, moves: int) -> list[float] | str:
+def browser_side(trial: str, moves: int) -> tuple[list[float], dict[str, float]] | str:
+    """Round trips [ms] in headless Chromium, and the page's main-thread CPU per move [ms]
+    (Chrome's ProcessTime, ScriptDuration, RecalcStyleDuration and LayoutDuration: time the
+    page's thread spent, which other processes' load does not inflate as it does waits)."""
     reason = browser.missing()
     if reason is not None:
         return reason
@@ -115,14 +119,27 @@ def browser_side(trial: str, moves: int) -> list[float] | str:
     try:
         times: list[float] = []
         with browser.page(f"http://127.0.0.1:{port}/") as pg:
+            cdp = pg.context.new_cdp_session(pg)
+            cdp.send("Performance.enable")
             probe = TuneApp(backend, auto_poll=False)
+            keys = ("ProcessTime", "ScriptDuration", "RecalcStyleDuration", "LayoutDuration")
+            spent = dict.fromkeys(keys, 0.0)
             for name in PARAMETERS:
                 positions = sweep(probe, name, moves)
                 browser.round_trips(pg, name, positions[-3:])  # warm-up
+                m0 = _metrics(cdp)
                 times += browser.round_trips(pg, name, positions)
-        return times
+                m1 = _metrics(cdp)
+                for k in keys:
+                    spent[k] += m1.get(k, math.nan) - m0.get(k, math.nan)
+            cpu = {k: 1e3 * v / len(times) for k, v in spent.items()}
+        return times, cpu
     finally:
         server.stop()
+
+
+def _metrics(cdp) -> dict[str, float]:
+    return {m["name"]: float(m["value"]) for m in cdp.send("Performance.getMetrics")["metrics"]}
 
 
 def main(argv: list[str] | None = None) -> str:
@@ -145,10 +162,13 @@ def main(argv: list[str] | None = None) -> str:
         ("server: slider value → sources and read-out replaced", server["callback"]),
         ("server: PATCH-DOC message serialised", server["message"]),
     ]
+    cpu: dict[str, float] = {}
     if args.no_browser:
         browser_times: list[float] | str = "not run (--no-browser)"
     else:
-        browser_times = browser_side(trial, args.moves)
+        measured = browser_side(trial, args.moves)
+        browser_times = measured if isinstance(measured, str) else measured[0]
+        cpu = {} if isinstance(measured, str) else measured[1]
     if isinstance(browser_times, list):
         rows.append(("browser round trip: slider → server → redraw painted", browser_times))
 
@@ -175,6 +195,10 @@ def main(argv: list[str] | None = None) -> str:
         lines += [
             "",
             f"browser round trip median {med:.1f} ms: {verdict} the {TARGET_MS:g} ms target",
+            "",
+            "the page's renderer per move (Chrome's metrics, mean): CPU "
+            f"{cpu['ProcessTime']:.1f} ms; main thread: script {cpu['ScriptDuration']:.1f} ms, "
+            f"style {cpu['RecalcStyleDuration']:.1f} ms, layout {cpu['LayoutDuration']:.1f} ms",
         ]
     lines += [
         "",

@@ -24,17 +24,13 @@
 # %%
 import panel as pn
 
-from etid import paths
-from etid.errors import DataNotFoundError
-from etid.tune import TuneApp
+from etid.tune import EtidError, TuneApp
 
 pn.extension()
 try:
-    paths.data_dir()
-    TRIAL = "tube1_t4"
-except DataNotFoundError:
-    TRIAL = "demo"
-app = TuneApp.open(trial=TRIAL)
+    app = TuneApp.open(trial="tube1_t4")
+except EtidError:  # the lab's data are not here
+    app = TuneApp.open(trial="demo")
 app.view()
 
 # %% [markdown]

@@ -3,7 +3,8 @@ scores it, parameter files, intervals), the page's logic (a slider move re-simul
 replaces the panels' data, the RMSE read-out follows, reset, best offsets), the seed's §5
 steps, a fit from the sliders in a worker process, the CLI wiring and the notebook display.
 
-All on the built-in ``demo`` trial (no lab data needed)."""
+On the built-in ``demo`` trial (no lab data needed), except two starts from the lab's data.
+Everything from etid comes through the tuner's adapter, :mod:`etid.tune._etid`."""
 
 from __future__ import annotations
 
@@ -18,10 +19,21 @@ import pytest
 pytest.importorskip("panel", reason="etid tune needs the [tune] extra (panel, bokeh)")
 
 from etid.cli import main
-from etid.params import REGISTRY
-from etid.problem import DEFAULT_FREE, DEFAULT_NUISANCE
 from etid.tune import scales
-from etid.tune._etid import FIT_FULL, FIT_LOCAL, FIT_POLISH, open_backend, read_intervals
+from etid.tune._etid import (
+    DEFAULT_FREE,
+    DEFAULT_NUISANCE,
+    FIT_FULL,
+    FIT_LOCAL,
+    FIT_POLISH,
+    REGISTRY,
+    EtidError,
+    load_fit,
+    load_trial,
+    open_backend,
+    parameter_set,
+    read_intervals,
+)
 from etid.tune.app import TuneApp
 from etid.tune.fitjob import FINISHED, RUNNING, STOPPED
 from etid.tune.panels import HIGHLIGHT_COLOR, sim_columns
@@ -84,15 +96,13 @@ def test_simulate_follows_the_values(backend) -> None:
     b = backend.simulate({"Psource": 1.3e5})
     assert not np.allclose(a.columns["L"], b.columns["L"])
     assert b.rmse["pressure_kPa"] != a.rmse["pressure_kPa"]
-    # the panels' rows cover the window in data time, 5 ms apart
+    # the panels' rows cover the window in data time, 10 ms apart
     assert a.t_s[0] == pytest.approx(backend.start_values["t_start"])
-    assert np.diff(a.t_s) == pytest.approx(np.full(len(a.t_s) - 1, 5e-3))
-    assert a.t_s[-1] >= backend.problem.t[-1] - 5e-3
+    assert np.diff(a.t_s) == pytest.approx(np.full(len(a.t_s) - 1, 1e-2))
+    assert a.t_s[-1] >= backend.problem.t[-1] - 1e-2
 
 
 def test_bad_options_are_one_line_errors() -> None:
-    from etid.errors import EtidError
-
     with pytest.raises(EtidError, match="bounds"):
         open_backend(trial="demo", bounds="loose")
     with pytest.raises(EtidError, match="needs --trial"):
@@ -177,8 +187,6 @@ def test_best_offsets_lower_the_cost(app) -> None:
 
 
 def test_unknown_slider_is_an_error(app) -> None:
-    from etid.errors import EtidError
-
     with pytest.raises(EtidError, match="no slider"):
         app.set_values(Patm=1e5)
 
@@ -193,8 +201,6 @@ def test_save_writes_a_set_that_params_loads_back(tmp_path: Path, app) -> None:
     assert again.start_values == pytest.approx(app.values, rel=1e-12)
     assert again.model_options == app.backend.model_options
     # the same file through the CLI's parameter-set loader
-    from etid.parameter_sets import parameter_set
-
     assert parameter_set(str(path))["Psource"] == pytest.approx(1.234e5)
 
 
@@ -385,10 +391,8 @@ REPO = Path(__file__).resolve().parents[2]
 
 @pytest.mark.data
 def test_a_saved_fit_reproduces_its_recorded_rmse(data_dir: Path) -> None:
-    from etid.results import FitResult
-
     path = REPO / "fits" / "tube1_t4.json"
-    fit = FitResult.load(path)
+    fit = load_fit(path)
     backend = open_backend(fit=str(path), data_dir=str(data_dir))
     assert backend.free == tuple(fit.free)
     assert backend.start_values == pytest.approx(
@@ -401,8 +405,6 @@ def test_a_saved_fit_reproduces_its_recorded_rmse(data_dir: Path) -> None:
 @pytest.mark.data
 def test_a_users_recording_with_a_rig(tmp_path: Path, data_dir: Path) -> None:
     import shutil
-
-    from etid.trials import load_trial
 
     src = load_trial("tube1_t4", data_dir).path
     mine = tmp_path / "my_run.csv"

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from etid.tune.app import TuneApp
 
-__all__ = ["TuneApp", "open_backend"]
+__all__ = ["EtidError", "TuneApp", "open_backend"]
 
 
 def __getattr__(name: str) -> Any:
@@ -36,8 +36,8 @@ def __getattr__(name: str) -> Any:
         from etid.tune.app import TuneApp
 
         return TuneApp
-    if name == "open_backend":
-        from etid.tune._etid import open_backend
+    if name in ("open_backend", "EtidError"):
+        from etid.tune import _etid
 
-        return open_backend
+        return getattr(_etid, name)
     raise AttributeError(f"module 'etid.tune' has no attribute {name!r}")

@@ -53,17 +53,27 @@ from etid.model import exact
 from etid.model.options import ModelOptions
 from etid.parameter_sets import ParameterSet, parameter_set
 from etid.params import BOUNDS_TABLE, BOUNDS_WIDE, MODEL_INDEX, NUISANCE_NAMES, REGISTRY
-from etid.problem import SIGNALS, FitOptions, FitProblem, base_parameter_set
+from etid.problem import (
+    DEFAULT_FREE,
+    DEFAULT_NUISANCE,
+    SIGNALS,
+    FitOptions,
+    FitProblem,
+    base_parameter_set,
+)
 from etid.sensors import author_nuisance, nuisance_values
 
 __all__ = [
     "BOUNDS_KINDS",
+    "DEFAULT_FREE",
+    "DEFAULT_NUISANCE",
     "FIT_FULL",
     "FIT_KINDS",
     "FIT_LOCAL",
     "FIT_POLISH",
     "MODE_LABELS",
     "PRESETS",
+    "REGISTRY",
     "SIGNALS",
     "Backend",
     "EtidError",
@@ -71,7 +81,10 @@ __all__ = [
     "Run",
     "SliderSpec",
     "default_save_path",
+    "load_fit",
+    "load_trial",
     "open_backend",
+    "parameter_set",
     "read_intervals",
     "run_fit_job",
 ]
@@ -80,9 +93,10 @@ BOUNDS_KINDS = (BOUNDS_TABLE, BOUNDS_WIDE)
 MODE_LABELS: dict[int, str] = {int(m): m.name.replace("_", "+") for m in Mode}
 """The combined modes of seed §1.4, as the simulator numbers them."""
 
-DENSE_EVERY = 20
-"""The panels' trajectory keeps every 20th step of the exact simulator (5 ms at its 0.25 ms
-step): fine enough for a burst, small enough to redraw at once."""
+DENSE_EVERY = 40
+"""The panels' trajectory keeps every 40th step of the exact simulator (10 ms at its 0.25 ms
+step, twice the lab's sampling rate): fine enough for a burst (~0.2 s), small enough to
+redraw at once (20 ms would cost the browser 10 ms more per redraw)."""
 
 FIT_POLISH = "polish"
 FIT_LOCAL = "local"
@@ -499,8 +513,22 @@ _RMSE_KEYS = ("pressure_kPa", "flow_Lmin", "length_mm", "speed_mm_s")
 
 
 # ---- opening a backend --------------------------------------------------------------------
+def load_trial(trial_id: str, data_dir: str | None = None) -> Any:
+    """A trial of the manifest (or ``demo``), as ``--trial`` loads it."""
+    from etid.trials import load_trial as _load
+
+    return _load(trial_id, data_dir)
+
+
+def load_fit(path: str | Path) -> Any:
+    """A saved fit (``fits/<trial>.json``), as ``--fit`` loads it."""
+    from etid.results import FitResult
+
+    return FitResult.load(path)
+
+
 def _load_trial(trial_id: str | None, data: str | None, rig: str | None, data_dir: str | None):
-    from etid.trials import load_trial, read_recording
+    from etid.trials import read_recording
 
     if data:
         return read_recording(data, rig=rig)
@@ -623,8 +651,6 @@ def open_backend(
     >>> sorted(backend.nuisance)
     ['L_offset', 'P_offset', 'flow_gain', 't_start']
     """
-    from etid.results import FitResult
-
     if bounds not in BOUNDS_KINDS:
         raise EtidError(f"--bounds {bounds!r}: expected table or wide")
     if model not in (None, "one", "two"):
@@ -635,7 +661,7 @@ def open_backend(
     tr = _load_trial(trial, data, rig, data_dir)
     free: tuple[str, ...] | None = None
     if fit:
-        res = FitResult.load(fit)
+        res = load_fit(fit)
         if tr is None:
             tr = _load_trial(res.trial_id, None, None, data_dir)
         elif tr.id != res.trial_id:
