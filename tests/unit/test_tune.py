@@ -344,7 +344,12 @@ def test_a_fit_can_be_stopped(app) -> None:
     job = app.start_fit(FIT_FULL)
     app.stop_fit()
     assert job.state == STOPPED and app.values == before
+    assert job._process.poll() is not None  # the worker is gone
     assert "stopped" in app.status.object and not app.fit_button.disabled
+    # a page that closes ends its fit too
+    job = app.start_fit(FIT_FULL)
+    app.end()
+    assert job.state == STOPPED and job._process.poll() is not None
 
 
 # ---- CLI and notebook ------------------------------------------------------------------------

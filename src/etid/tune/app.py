@@ -440,6 +440,14 @@ class TuneApp:
             text = html.escape(FIT_KINDS[self.fit_kind.value])
             self.fit_log.object = f'<div style="font-size:11px;color:#555">{text}</div>'
 
+    def end(self) -> None:
+        """The page is gone: end its fit's worker, if any (nothing is redrawn)."""
+        if self._poller is not None:
+            self._poller.stop()
+            self._poller = None
+        if self.fit_job is not None:
+            self.fit_job.stop()
+
     def stop_fit(self) -> None:
         if self.fit_job is not None:
             self.fit_job.stop()
@@ -580,7 +588,10 @@ def serve(
     pn.extension()
 
     def page() -> pn.viewable.Viewable:
-        return TuneApp(backend).view()
+        app = TuneApp(backend)
+        # a closed tab ends its fit's worker too
+        pn.state.on_session_destroyed(lambda _context: app.end())
+        return app.view()
 
     return pn.serve(
         page,
