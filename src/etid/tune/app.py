@@ -35,7 +35,6 @@ from etid.tune._etid import (
     FIT_KINDS,
     FIT_LOCAL,
     FIT_POLISH,
-    SIGNALS,
     Backend,
     EtidError,
     Run,
@@ -130,7 +129,7 @@ class TuneApp:
             trial_label=f"({backend.trial_id})",
             t_range=(min(0.0, float(t_data[0])) - 0.1, float(t_data[-1]) + 0.05),
         )
-        self.panels.update_load_line(self.values["Psource"], self.values["Rsource"])
+        self.panels.update_load_line(self.value("Psource"), self.value("Rsource"))
         self._build_widgets()
         self._update_guide()
         self._update_rmse()
@@ -139,6 +138,10 @@ class TuneApp:
     def open(cls, **options: Any) -> TuneApp:
         """A page from ``etid tune``'s options (:func:`etid.tune._etid.open_backend`)."""
         return cls(open_backend(**options))
+
+    def value(self, name: str) -> float:
+        """A parameter's value on the page: its slider's, else the start set's (SI)."""
+        return float(self.values[name]) if name in self.values else float(self.backend.base[name])
 
     # ---- widgets ----------------------------------------------------------------------------
     def _slider(self, spec: SliderSpec) -> pn.widgets.FloatSlider:
@@ -296,7 +299,7 @@ class TuneApp:
             self.panels.update_data(self.backend.data(self.values))
         self.panels.update_run(run)
         if data_moved or set(changed) & set(LOAD_LINE_PARAMETERS):
-            self.panels.update_load_line(self.values["Psource"], self.values["Rsource"])
+            self.panels.update_load_line(self.value("Psource"), self.value("Rsource"))
         self.last_simulate_ms = 1e3 * (t1 - t0)
         self._update_rmse()
         self.last_update_ms = 1e3 * (time.perf_counter() - t0)
@@ -606,4 +609,4 @@ def serve(
     )
 
 
-__all__ = ["SIGNALS", "TuneApp", "guided_steps", "serve"]
+__all__ = ["ClipOverlays", "LiveSlider", "TuneApp", "guided_steps", "serve"]
