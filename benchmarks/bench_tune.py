@@ -127,11 +127,13 @@ def browser_side(trial: str, moves: int) -> tuple[list[float], dict[str, float]]
             for name in PARAMETERS:
                 positions = sweep(probe, name, moves)
                 browser.round_trips(pg, name, positions[-3:])  # warm-up
-                m0 = _metrics(cdp)
+                m0, c0, s0 = _metrics(cdp), browser.cpu_seconds(), time.process_time()
                 times += browser.round_trips(pg, name, positions)
-                m1 = _metrics(cdp)
+                m1, c1, s1 = _metrics(cdp), browser.cpu_seconds(), time.process_time()
                 for k in keys:
                     spent[k] += m1.get(k, math.nan) - m0.get(k, math.nan)
+                spent["browser"] = spent.get("browser", 0.0) + c1 - c0
+                spent["python"] = spent.get("python", 0.0) + s1 - s0
             cpu = {k: 1e3 * v / len(times) for k, v in spent.items()}
         return times, cpu
     finally:
@@ -196,9 +198,12 @@ def main(argv: list[str] | None = None) -> str:
             "",
             f"browser round trip median {med:.1f} ms: {verdict} the {TARGET_MS:g} ms target",
             "",
-            "the page's renderer per move (Chrome's metrics, mean): CPU "
-            f"{cpu['ProcessTime']:.1f} ms; main thread: script {cpu['ScriptDuration']:.1f} ms, "
-            f"style {cpu['RecalcStyleDuration']:.1f} ms, layout {cpu['LayoutDuration']:.1f} ms",
+            "CPU time per move (mean; other processes' load does not inflate it as it does the "
+            f"waits): all of Chromium's processes {cpu['browser']:.1f} ms, of which the page's "
+            f"renderer {cpu['ProcessTime']:.1f} ms (main thread: script "
+            f"{cpu['ScriptDuration']:.1f} ms, style {cpu['RecalcStyleDuration']:.1f} ms, "
+            f"layout {cpu['LayoutDuration']:.1f} ms, as wall time); this Python process (the "
+            f"server and Playwright's client) {cpu['python']:.1f} ms",
         ]
     lines += [
         "",

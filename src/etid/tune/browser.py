@@ -9,6 +9,7 @@ True
 
 from __future__ import annotations
 
+import os
 import shutil
 from contextlib import contextmanager
 from pathlib import Path
@@ -26,6 +27,8 @@ CHROMIUM_ARGS = (
     "--disable-sync",
 )
 VIEWPORT = {"width": 1500, "height": 1200}
+MARKER = f"--class=etid-tune-{os.getpid()}"
+"""An inert switch (the X11 window class) that tells this process's Chromium apart."""
 
 
 def chromium_path() -> Path | None:
@@ -60,7 +63,7 @@ def page(url: str, timeout_ms: float = 60_000):
     if exe is None:
         raise RuntimeError(missing())
     with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=str(exe), args=list(CHROMIUM_ARGS))
+        browser = pw.chromium.launch(executable_path=str(exe), args=[*CHROMIUM_ARGS, MARKER])
         try:
             pg = browser.new_page(viewport=VIEWPORT)
             pg.goto(url, timeout=timeout_ms)
@@ -73,6 +76,43 @@ def page(url: str, timeout_ms: float = 60_000):
             yield pg
         finally:
             browser.close()
+
+
+def cpu_seconds() -> float:
+    """CPU time [s] used so far by the Chromium that :func:`page` launched, all its processes
+    (browser, renderer, GPU/compositor, utilities) together; Linux only (``/proc``), NaN
+    elsewhere."""
+    proc = Path("/proc")
+    if not proc.is_dir():
+        return float("nan")
+    tick = os.sysconf("SC_CLK_TCK")
+    parents: dict[int, int] = {}
+    cpu: dict[int, float] = {}
+    roots = set()
+    for d in proc.iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            cmdline = (d / "cmdline").read_bytes()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2 :].split()
+        pid = int(d.name)
+        parents[pid] = int(fields[1])
+        cpu[pid] = (int(fields[11]) + int(fields[12])) / tick
+        if MARKER.encode() in cmdline:
+            roots.add(pid)
+    total, frontier = 0.0, set(roots)
+    seen: set[int] = set()
+    while frontier:
+        pid = frontier.pop()
+        if pid in seen:
+            continue
+        seen.add(pid)
+        total += cpu.get(pid, 0.0)
+        frontier |= {c for c, parent in parents.items() if parent == pid}
+    return total if roots else float("nan")
 
 
 ROUND_TRIP_JS = """
