@@ -205,7 +205,7 @@ class TuneApp:
             "",
             css_classes=["tune-rmse"],
             margin=(0, 8),
-            width=520,
+            width=480,
             height=172,
             stylesheets=[RMSE_CSS],  # once: a <style> in the content would restyle the page
         )
@@ -223,7 +223,7 @@ class TuneApp:
         self.fit_kind = pn.widgets.RadioButtonGroup(
             options={"polish": FIT_POLISH, "quick fit": FIT_LOCAL, "full etid fit": FIT_FULL},
             value=FIT_POLISH,
-            width=300,
+            width=280,
         )
         self.fit_button = pn.widgets.Button(
             label="Fit from here", color="success", width=120, css_classes=["tune-fit"]
@@ -234,7 +234,7 @@ class TuneApp:
         )
         self.fit_log = pn.pane.HTML("", css_classes=["tune-fit-log"], sizing_mode="stretch_width")
         self.save_path = pn.widgets.TextInput(
-            value=str(default_save_path(self.backend.trial_id)), width=300, margin=(5, 5)
+            value=str(default_save_path(self.backend.trial_id)), width=290, margin=(5, 5)
         )
         self.save_button = pn.widgets.Button(label="Save", width=70, css_classes=["tune-save"])
         self.reset_button = pn.widgets.Button(label="Reset", width=70, css_classes=["tune-reset"])
@@ -527,7 +527,7 @@ class TuneApp:
             self.guide_pane,
             pn.Row(self.back_button, self.done_button, self.skip_button, self.restart_button),
             self.step_list,
-            width=540,
+            width=500,
             styles={"border": "1px solid #ddd", "border-radius": "6px", "padding": "4px"},
         )
         actions = pn.Column(
@@ -537,7 +537,7 @@ class TuneApp:
             self.fit_log,
             pn.Row(self.save_path, self.save_button, self.reset_button),
             self.status,
-            width=540,
+            width=500,
         )
         grid = pn.Column(
             *[
@@ -546,7 +546,7 @@ class TuneApp:
             ],
             margin=0,
         )
-        key = pn.pane.HTML(self.panels.key, width=1100, margin=(4, 10, 0, 10))
+        key = pn.pane.HTML(self.panels.key, width=1000, margin=(4, 10, 0, 10))
         clip = ClipOverlays(width=0, height=0, margin=0)
         self._view = pn.Row(sidebar, pn.Column(pn.Row(guide, actions), key, grid, clip))
         return self._view

@@ -102,8 +102,8 @@ export function render({ model }) {
 """A Panel ``JSComponent`` body (see :mod:`etid.tune.app`) that patches BokehJS so that
 renderers of every level are clipped to their frame (glyph renderers at the ``glyph``
 level already are: nothing changes for them)."""
-PANEL_WIDTH = 540
-PANEL_HEIGHT = 300
+PANEL_WIDTH = 500
+PANEL_HEIGHT = 285
 TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 
 TITLES = {
