@@ -951,6 +951,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--cycles", type=positive_int, default=4, help="block-coordinate cycles")
     add_json(s, markdown=True)
     add_data_dir(s)
+
+    from etid.tune.cli import add_parser as add_tune_parser
+
+    add_tune_parser(sub)
     return p
 
 

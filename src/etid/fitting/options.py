@@ -142,11 +142,11 @@ class FitOptions:
                 raise EtidError(f"fit option {name} = {v!r}: expected {expected}")
 
         integer("seed", 0)
-        n_screen = integer("n_screen", 1)
-        if integer("n_starts", 1) > n_screen:
+        n_screen = integer("n_screen", 0)  # 0: only the start is scored
+        if integer("n_starts", 1) > n_screen + 1:
             raise EtidError(
-                f"fit option n_starts = {self.n_starts}: expected at most n_screen = {n_screen} "
-                "(the starts are the best screened points)"
+                f"fit option n_starts = {self.n_starts}: expected at most n_screen + 1 = "
+                f"{n_screen + 1} (the starts are the best screened points and the start)"
             )
         integer("n_polish", 0)
         integer("n_burst_starts", 0)
