@@ -378,6 +378,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"etid {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
+    from etid.data import fetch
+
+    fetch.add_parser(sub)
+
     s = sub.add_parser("trials", help="the recorded trials (manifest)")
     s.set_defaults(func=cmd_trials)
 

@@ -27,8 +27,10 @@ class TrialInfo:
 
     Attributes:
         id: stable trial id (``tube1_t4``), or the file stem for a user file.
-        file: path of the recording relative to the data folder; None for user and
-            synthetic trials.
+        file: path of the recording relative to the data folder in etid's layout; None for
+            user and synthetic trials.
+        upstream: the same file's path in a clone of the evtMod repository (the layout
+            ``etid data fetch`` writes, see :mod:`etid.data.layout`); None if it has none.
         hash: the 8-character trial id of the file name (always a string: ``15g42423``).
         kind: ``eversion``, ``fixed-volume`` or ``synthetic``.
         campaign: recording campaign (``2024-05``, ``2024-07-23``; ``user`` for user files).
@@ -42,6 +44,7 @@ class TrialInfo:
         reference_set: the author's hand-tuned parameter set for this trial, if any.
         reference_set_jul23: the author's July 2023 refit set, if any.
         meta: path of the rig's ``*_meta.json`` relative to the data folder, if any.
+        upstream_meta: the same file in a clone of evtMod, if any.
         aliases: other names the trial goes by (figure captions, the hash).
     """
 
@@ -61,6 +64,8 @@ class TrialInfo:
     reference_set_jul23: int | None = None
     meta: str | None = None
     aliases: tuple[str, ...] = ()
+    upstream: str | None = None
+    upstream_meta: str | None = None
 
 
 def manifest_path() -> Path:
@@ -128,6 +133,8 @@ def _parse_entry(tid: str, entry: Any) -> TrialInfo:
         reference_set_jul23=_field(entry, "reference_set_jul23", int, where, required=False),
         meta=_field(entry, "meta", str, where, required=False),
         aliases=tuple(aliases),
+        upstream=_field(entry, "upstream", str, where, required=False),
+        upstream_meta=_field(entry, "upstream_meta", str, where, required=False),
     )
 
 
@@ -206,8 +213,9 @@ def _lookup_tables(path: Path) -> tuple[dict[str, str], dict[str, str]]:
     ambiguous: set[str] = set()
     for tid, info in read_manifest(path).items():
         names = {tid, info.hash, *info.aliases}
-        if info.file:
-            names |= {Path(info.file).name, Path(info.file).stem}
+        for f in (info.file, info.upstream):
+            if f:
+                names |= {Path(f).name, Path(f).stem}
         for name in names:
             key = _norm(name)
             if normal.get(key, tid) != tid:

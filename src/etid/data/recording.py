@@ -36,7 +36,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from etid import paths
 from etid.constants import (
     DEMO_TRIAL,
     FLOW,
@@ -53,6 +52,7 @@ from etid.constants import (
     TRIAL_COLUMNS,
     T,
 )
+from etid.data.layout import data_layout
 from etid.data.manifest import (
     TrialInfo,
     find_trial_id,
@@ -309,7 +309,7 @@ def _manifest_info_for(path: Path, trial_id: str | None) -> TrialInfo | None:
         tid = find_trial_id(trial_id)
         return manifest.get(tid) if tid else None
     for info in manifest.values():
-        if info.file and Path(info.file).name == path.name:
+        if path.name in {Path(f).name for f in (info.file, info.upstream) if f}:
             return info
     return None
 
@@ -418,8 +418,9 @@ def load_recorded_trial(name: str, data_dir: str | Path | None = None) -> Trial:
 
     Args:
         name: trial id, hash or alias (see :func:`~etid.data.manifest.resolve_trial_id`).
-        data_dir: the data folder (``--data-dir``); default ``$ETID_DATA_DIR`` or
-            ``../shared/data/evtmod`` (see :func:`etid.paths.data_dir`).
+        data_dir: the data folder (``--data-dir``), in etid's layout or a clone of evtMod;
+            default ``$ETID_DATA_DIR``, ``../shared/data/evtmod`` or where ``etid data fetch``
+            put the files (see :func:`etid.paths.data_dir`, :mod:`etid.data.layout`).
 
     Raises:
         EtidError: unknown name, data folder or file missing, or an invalid file.
@@ -431,12 +432,5 @@ def load_recorded_trial(name: str, data_dir: str | Path | None = None) -> Trial:
         )
     info = read_manifest(manifest_path())[tid]
     assert info.file is not None  # every manifest entry has a file
-    base = paths.data_dir(data_dir)
-    path = base / info.file
-    if not path.is_file():
-        raise EtidError(
-            f"{Path(info.file).name}: not found in {path.parent} (expected the recording of "
-            f"trial {tid}, {info.file} under the data folder; get it from {paths.DATA_SOURCE}, "
-            f"or use --trial {DEMO_TRIAL} for the built-in synthetic trial)"
-        )
+    path = data_layout(data_dir).find(info.file, f"the recording of trial {tid}")
     return read_recording(path, trial_id=tid)

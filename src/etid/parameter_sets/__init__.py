@@ -255,10 +255,12 @@ _REF_NAME = re.compile(r"^(?:evtmod[:/])?(1comp|2comp|jul23)/set(\d+)$", re.IGNO
 
 
 def reference_set_path(group: str, number: int, data_dir: str | Path | None = None) -> Path:
-    """Path of the author's hand-tuned ``<group>/Set<N>Params.txt``."""
-    from etid import paths
+    """Path of the author's hand-tuned ``<group>/Set<N>Params.txt`` in the data folder: etid's
+    ``reference-fits/{2comp,1comp,jul23}/`` or evtParams' ``{2Comp,1Comp,23-Jul-FlowData}/``
+    (:mod:`etid.data.layout`). The file may not exist."""
+    from etid.data.layout import REFERENCE_DIR, data_layout
 
-    return paths.data_dir(data_dir) / "reference-fits" / group / f"Set{number}Params.txt"
+    return data_layout(data_dir).path(f"{REFERENCE_DIR}/{group}/Set{number}Params.txt")
 
 
 def parameter_set(name: str, data_dir: str | Path | None = None) -> ParameterSet:
@@ -269,9 +271,10 @@ def parameter_set(name: str, data_dir: str | Path | None = None) -> ParameterSet
     m = _REF_NAME.match(key)
     if m:
         group, num = m.group(1).lower(), int(m.group(2))
-        path = reference_set_path(group, num, data_dir)
-        if not path.is_file():
-            raise EtidError(f"hand-tuned set {name!r} not found at {path}")
+        from etid.data.layout import REFERENCE_DIR, data_layout
+
+        rel = f"{REFERENCE_DIR}/{group}/Set{num}Params.txt"
+        path = data_layout(data_dir).find(rel, f"the hand-tuned set {name!r}")
         ps = read_parameter_file(path)
         return ParameterSet(
             ps.values,

@@ -79,10 +79,12 @@ def author_param_stats(data_dir: Path | None = None) -> pd.DataFrame:
     """The author's across-trial means and spreads (``reference-fits/finalParamStats.txt``)."""
     import re
 
-    from etid import paths
+    from etid.data.layout import REFERENCE_DIR, data_layout
     from etid.model.registry import REGISTRY
 
-    path = paths.data_dir(data_dir) / "reference-fits" / "finalParamStats.txt"
+    path = data_layout(data_dir).find(
+        f"{REFERENCE_DIR}/finalParamStats.txt", "the author's across-trial statistics"
+    )
     rows = []
     pat = re.compile(r"^(.+?)\s*:\s*([-+0-9.Ee]+)\s*\+/-\s*([-+0-9.Ee]+)\s*\(([0-9.]+)%")
     for line in path.read_text().splitlines():
