@@ -84,7 +84,8 @@ def reference_dir(data: Path | None = None) -> Path:
     if not p.is_dir():
         raise DataNotFoundError(
             f"golden trajectories not found at {p}; set {ENV_REFERENCE_DIR} to the "
-            "evtmod-reference folder"
+            "evtmod-reference folder, or make them from checkouts of evtMod and evtParams with "
+            "scripts/regenerate_golden.py (README, Data)"
         )
     return p
 

@@ -1,6 +1,9 @@
 """The exact simulator against the 30 golden trajectories of the author's reference simulator
 (``evtmod-reference/``), each run with the default ``evtmod`` preset, the set's own
-``.params.json`` and the step size and recording stride of ``index.json``.
+``.params.json`` and the step size and recording stride of ``index.json``. The golden files
+are the author's simulator's own output; ``scripts/regenerate_golden.py`` makes them again,
+byte for byte, from checkouts of evtMod (0466091) and evtParams (a30ec16). Without them every
+test here is skipped with that reason.
 
 Tolerances (measured today: every quantity agrees to the golden files' ten printed digits —
 L to ≤ 5e-9 m, pressure ≤ 1e-4 Pa RMS, θ ≤ 1e-6 rad, flows ≤ 5e-12 m³/s, thresholds ≤ 1e-4 Pa,
