@@ -22,8 +22,15 @@
 #
 # The flow is shown **as logged**: the May files read about ten times low (the author's
 # "10x flow rate hack"); the fits estimate the sensor gain instead of rescaling.
+#
+# Run it as a notebook (`jupytext --to ipynb --execute notebooks/01_trials.py`, or open it in
+# JupyterLab with jupytext) or as a script (`python notebooks/01_trials.py`, which writes the
+# figure to `01_trials.png` in the working directory). It needs the lab's data
+# (`etid data fetch`).
 
 # %%
+import sys
+
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -92,3 +99,6 @@ for ax in axes:
     ax.grid(True, alpha=0.3)
 fig.legend(fontsize=7, ncol=3, loc="outside lower center")
 _title = fig.suptitle("The lab's 15 recordings (flow as logged: May reads ~10x low)")
+if "ipykernel" not in sys.modules:  # run as a script: nothing is shown, so save it
+    fig.savefig("01_trials.png", dpi=100)
+    print("wrote 01_trials.png")

@@ -18,21 +18,24 @@
 # Nelder–Mead polish on the exact simulator), and the exact simulator's verdict against the
 # author's hand-tuned set. With `ETID_FAST=1` (the test suite) the window is short and the
 # fit is a quick look.
+#
+# Run it as a notebook (`jupytext --to ipynb --execute notebooks/02_fit.py`, or open it in
+# JupyterLab with jupytext) or as a script (`python notebooks/02_fit.py`, which writes the
+# figure to `02_fit.png` in the working directory). Without the lab's data (`etid data
+# fetch`) it fits the built-in synthetic trial.
 
 # %%
 import os
+import sys
 
-import matplotlib
-
-matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: F401  (in a notebook: figures are shown inline)
 
 from etid import paths
 from etid.errors import DataNotFoundError
 from etid.fitting.fit import fit
 from etid.fitting.options import FitOptions
 from etid.fitting.problem import make_problem
-from etid.report.figures.six_panel import six_panel
-from etid.simulate import simulate
+from etid.report.figures.fit import fit_panels
 from etid.trials import load_trial
 
 FAST = bool(os.environ.get("ETID_FAST"))
@@ -61,20 +64,16 @@ print("noise levels (floors):", problem.sigma)
 result = fit(problem, progress=print)
 print(result.summary())
 
+# %% [markdown]
+# The fit's figure, as `etid fit` writes it to `fits/<trial>.png`: the data against the fit in
+# the exact simulator (and the author's hand-tuned set, for a lab trial), with the residuals.
+
 # %%
-params = result.parameter_set()
-sim = simulate(
-    params, t_end=result.window_s[1] - result.nuisance["t_start"] + 0.01, options=result.options()
-)
-fig, axes = six_panel(
-    sim,
-    trial,
-    params,
-    result.nuisance,
-    t_max=result.window_s[1],
-    title="etid fit (exact simulator)",
-)
-display(fig)  # noqa: F821 - provided by IPython
+fig = fit_panels(result, trial)
+if "ipykernel" not in sys.modules:  # run as a script: nothing is shown, so save it
+    fig.savefig("02_fit.png", dpi=100)
+    print("wrote 02_fit.png")
+fig  # noqa: B018  (a notebook shows the value of the last line)
 
 # %% [markdown]
 # Parameters that ended on a bound are evidence of a model gap (or of bounds that are too

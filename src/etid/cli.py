@@ -168,7 +168,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         nu = _nuisance_for(trial, params)
     else:
         raise EtidError("simulate needs --params FILE, --trial ID, --data FILE or --fit FILE")
-    t_end = args.t_end or (min(8.0, trial.t_end_s + 0.01) if trial is not None else 8.0)
+    t_end = args.t_end or (trial.t_end_s + 0.01 if trial is not None else 8.0)
     t_end_model = t_end - nu.get("t_start", 0.0)
     traj = simulate(params, t_end=t_end_model, dt=args.dt, options=opts)
     if args.fit or trial is not None:
@@ -206,7 +206,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             if args.out
             else Path(f"etid_{trial.id if trial is not None else params.name}").resolve()
         )
-        _plot(traj, trial, params, nu, stem, title=params.name)
+        _plot(traj, trial, params, nu, stem)
     return 0
 
 
@@ -224,16 +224,38 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from etid.parameter_sets import parameter_set
     from etid.simulate import simulate
 
+    if args.fit:
+        return _plot_fit(args)
     trial = _load_trial(args)
     if trial is None:
-        raise EtidError("plot needs --trial ID or --data FILE")
+        raise EtidError("plot needs --trial ID, --data FILE or --fit FILE")
     params = parameter_set(args.params, args.data_dir) if args.params else _default_set(trial, args)
     opts = _options(params, args)
     nu = _nuisance_for(trial, params)
-    t_end = args.t_end or min(8.0, trial.t_end_s + 0.01)
+    t_end = args.t_end or trial.t_end_s + 0.01
     traj = simulate(params, t_end=t_end - nu["t_start"], dt=args.dt, options=opts)
     stem = Path(args.out) if args.out else Path(f"etid_{trial.id}").resolve()
-    _plot(traj, trial, params, nu, stem.with_suffix("") if stem.suffix else stem, title=params.name)
+    _plot(traj, trial, params, nu, stem.with_suffix("") if stem.suffix else stem)
+    return 0
+
+
+def _plot_fit(args: argparse.Namespace) -> int:
+    """``etid plot --fit FILE``: the saved fit's figure (as ``etid fit`` draws it)."""
+    from etid.fitting.result import FitResult
+    from etid.report.figures.fit import fit_figure
+    from etid.trials import load_trial
+
+    if args.params:
+        raise EtidError("plot: --fit FILE draws the fit's own parameters; drop --params")
+    fit = FitResult.load(args.fit)
+    trial = _load_trial(args) or load_trial(fit.trial_id, args.data_dir)
+    if args.out:  # PNG and SVG, as every plot
+        stem, formats = Path(args.out), ("png", "svg")
+        stem = stem.with_suffix("") if stem.suffix in (".png", ".svg") else stem
+    else:  # the fit's own figure, beside it (as `etid fit` writes it)
+        stem, formats = Path(args.fit).with_suffix(""), ("png",)
+    for p in fit_figure(fit, trial, stem, args.data_dir, t_end=args.t_end, formats=formats):
+        print(f"wrote {p}")
     return 0
 
 
@@ -408,6 +430,11 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("plot", help="six-panel figure of data and simulation")
     _trial_source(s)
     s.add_argument("--params", help="parameter set (default: the trial's hand-tuned set)")
+    s.add_argument(
+        "--fit",
+        help="a saved fit (fits/<trial>.json): redraw its figure (<fit>.png, or --out); "
+        "--t-end beyond the fit window shows the prediction",
+    )
     s.add_argument("--out", help="file stem for the PNG and SVG")
     _simulate_args(s)
     _common(s)

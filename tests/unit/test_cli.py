@@ -254,3 +254,39 @@ def test_plot_demo(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
 
 def test_plot_needs_a_trial(capsys: pytest.CaptureFixture[str]) -> None:
     assert_one_line_error(*run(capsys, "plot"))
+
+
+@pytest.mark.data
+def test_plot_fit_redraws_a_saved_fit(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, data_dir: Path
+) -> None:
+    from etid.paths import PROJECT_ROOT
+
+    fit = tmp_path / "tube1_t2.json"
+    shutil.copy(PROJECT_ROOT / "fits" / "tube1_t2.json", fit)
+    code, out, _ = run(capsys, "plot", "--fit", str(fit), "--data-dir", str(data_dir))
+    assert code == 0 and out.strip() == f"wrote {tmp_path / 'tube1_t2.png'}"  # beside the fit
+    code, out, _ = run(capsys, "plot", "--fit", str(fit), "--out", str(tmp_path / "b"))
+    assert code == 0 and (tmp_path / "b.png").is_file() and (tmp_path / "b.svg").is_file()
+    line = assert_one_line_error(*run(capsys, "plot", "--fit", str(fit), "--params", "baseline"))
+    assert "--params" in line
+
+
+@pytest.mark.data
+def test_plot_covers_the_whole_recording(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, data_dir: Path, monkeypatch
+) -> None:
+    """tube2_t1 runs 16 s: the simulation is not cut at 8 s."""
+    from etid.report.figures import six_panel as module
+
+    seen = {}
+    original = module.six_panel
+
+    def spy(sim, *args, **kwargs):
+        seen["t_end"] = float(sim["t"].iloc[-1])
+        return original(sim, *args, **kwargs)
+
+    monkeypatch.setattr(module, "six_panel", spy)
+    code, _, _ = run(capsys, "plot", "--trial", "tube2_t1", "--out", str(tmp_path / "p"))
+    assert code == 0
+    assert seen["t_end"] >= trials.load_trial("tube2_t1", data_dir).t_end_s - 0.01

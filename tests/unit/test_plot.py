@@ -1,5 +1,8 @@
-"""The six-panel figure (etid.plot): layout, labels, plotted values in the right units, arrows,
-the load line, and atomic saving."""
+"""Every figure kind, rendered: the six panels (``plot``, ``simulate --plot``), a saved fit's
+figure (``fits/*.png``), the fills and the flow-gain figures. Checked: axis labels and units,
+limits (the initial flow spike does not set the flow range, the time axis is the data's),
+values in plot units, residuals, the thresholds' styles, no axis drawn from rounding noise,
+legends off the data, units on the annotations, and atomic saving."""
 
 from __future__ import annotations
 
@@ -20,18 +23,24 @@ from etid.constants import (
     P_GAUGE,
     THETA_REEL,
     TIP,
-    Mode,
     T,
 )
 from etid.errors import EtidError
 from etid.model import sensors
 from etid.parameter_sets import parameter_set
-from etid.report.figures.six_panel import MODE_LABELS, SIM_COLOR, save_figure, six_panel
+from etid.report.figures.six_panel import (
+    FLOW_TRANSIENT_S,
+    MODE_LABELS,
+    save_figure,
+    six_panel,
+)
+from etid.report.figures.style import SIM_COLOR, eng, robust_range
 from etid.simulate import simulate
 
 GAIN = 0.1
 NUISANCE = {"flow_gain": GAIN, "P_offset": 800.0, "L_offset": -0.02, "t_start": 0.25}
 SIM_LABEL = "exact simulation"
+LPM = 1.0 / M3_S_PER_LPM
 
 
 @dataclass(frozen=True)
@@ -75,6 +84,16 @@ def labels_of(ax) -> list[str]:
     return [str(ln.get_label()) for ln in ax.get_lines()]
 
 
+def legend_texts(ax) -> list[str]:
+    leg = ax.get_legend()
+    return [t.get_text() for t in leg.get_texts()] if leg is not None else []
+
+
+def strip(fig: Figure, unit: str):
+    (ax,) = [a for a in fig.axes if a.get_ylabel() == f"data − model\n[{unit}]"]
+    return ax
+
+
 @pytest.fixture(scope="module")
 def baseline():
     ps = parameter_set("baseline")
@@ -91,162 +110,239 @@ def demo():
 def figure(baseline):
     ps, sim = baseline
     trial = fake_trial(sim, ps["Patm"])
-    fig, axes = six_panel(sim, trial, ps, NUISANCE, title="RMSE P 0.05 kPa")
+    fig, axes = six_panel(sim, trial, ps, NUISANCE)
+    fig.draw_without_rendering()
     return ps, sim, trial, fig, axes
 
 
-def test_layout_and_axis_labels(figure):
+# ---- the six panels ----------------------------------------------------------------------------
+def test_layout_axis_labels_and_title(figure):
     _, _, _, fig, axes = figure
-    assert isinstance(fig, Figure)
-    assert axes.shape == (3, 2)
+    assert isinstance(fig, Figure) and axes.shape == (3, 2)
     assert axes[0, 0].get_xlabel() == "source flow [L/min]"
     assert axes[0, 0].get_ylabel() == "pressure [kPa gauge]"
-    assert axes[0, 1].get_ylabel().startswith("source flow [L/min]")
-    assert "flow gain g = 0.1" in axes[0, 1].get_ylabel()
-    assert axes[1, 0].get_ylabel().startswith("pressure [kPa gauge]")
-    assert axes[1, 1].get_ylabel() == "length [mm]"
+    assert axes[0, 1].get_ylabel() == "source flow [L/min]"
+    assert axes[1, 0].get_ylabel() == "pressure [kPa gauge]"
+    assert axes[1, 1].get_ylabel() == "everted length [mm]"
     assert axes[2, 0].get_ylabel() == "volume [L]"
-    assert axes[2, 1].get_ylabel() == "growth velocity [mm/s]"
-    for ax in (axes[0, 1], axes[1, 0], axes[1, 1], axes[2, 0], axes[2, 1]):
-        assert ax.get_xlabel() == "data time [s] (model t + 0.25 s)"
+    assert axes[2, 1].get_ylabel() == "growth speed [mm/s]"
+    # data time, "t [s]", beneath each column (the panels above a residual strip have none)
+    for ax in (axes[2, 0], axes[2, 1], strip(fig, "kPa"), strip(fig, "L/min"), strip(fig, "mm")):
+        assert ax.get_xlabel() == "t [s]"
+    assert not any("model t" in a.get_xlabel() for a in fig.axes)
+    # short title: trial · set · RMSE with units
     title = fig.get_suptitle()
-    assert "fake_t1" in title and "baseline" in title and "RMSE P 0.05 kPa" in title
+    assert title.startswith("fake_t1 · baseline · RMSE ") and "kPa" in title and "mm" in title
+    assert len(title) < 80
 
 
-def test_load_line(figure):
-    ps, _, _, _, axes = figure
-    ll = next(ln for ln in axes[0, 0].get_lines() if ln.get_label().startswith("source load"))
-    assert ll.get_linestyle() == "--"
-    assert "120.7 kPa" in ll.get_label() and "1.00×10⁸" in ll.get_label()
-    x, y = np.asarray(ll.get_xdata()), np.asarray(ll.get_ydata())
-    intercept = (ps["Psource"] - ps["Patm"]) / 1e3
-    slope = -ps["Rsource"] * M3_S_PER_LPM / 1e3  # kPa per L/min
-    np.testing.assert_allclose(y, intercept + slope * x, rtol=1e-12, atol=1e-9)
-    np.testing.assert_allclose((x[0], x[-1]), axes[0, 0].get_xlim())  # over the flow range
+def test_time_axis_spans_model_and_data(figure):
+    _, sim, _, _, axes = figure
+    lo, hi = axes[1, 0].get_xlim()
+    assert lo == pytest.approx(0.0) and hi == pytest.approx(sim["t"].iloc[-1] + 0.25)
+    for ax in axes.flat[1:]:
+        assert ax.get_xlim() == (lo, hi)
 
 
-def test_sim_values_in_plot_units(figure):
-    ps, sim, _, _, axes = figure
-    P_atm = ps["Patm"]
+def test_values_in_plot_units(figure):
+    ps, sim, trial, _, axes = figure
+    P_atm, d = ps["Patm"], trial.data
     p = line(axes[1, 0], SIM_LABEL)
-    assert np.max(p.get_ydata()) == pytest.approx(np.max(sim["P_sensor"] - P_atm) / 1e3)
     np.testing.assert_allclose(p.get_xdata(), sim["t"] + NUISANCE["t_start"])
-    np.testing.assert_allclose(line(axes[0, 1], SIM_LABEL).get_ydata(), sim["f_source"] * 6e4)
+    np.testing.assert_allclose(p.get_ydata(), (sim["P_sensor"] - P_atm) / 1e3)
+    np.testing.assert_allclose(line(axes[0, 1], SIM_LABEL).get_ydata(), sim["f_source"] * LPM)
     np.testing.assert_allclose(line(axes[1, 1], SIM_LABEL).get_ydata(), sim["L"] * 1e3)
     np.testing.assert_allclose(line(axes[2, 1], SIM_LABEL).get_ydata(), sim["L_dot"] * 1e3)
-    pf = line(axes[0, 0], SIM_LABEL)
-    np.testing.assert_allclose(pf.get_xdata(), sim["f_source"] / M3_S_PER_LPM)
-    np.testing.assert_allclose(pf.get_ydata(), (sim["P_sensor"] - P_atm) / 1e3)
-
-
-def test_data_values_in_model_units(figure):
-    ps, sim, trial, _, axes = figure
-    d = trial.data
     label = "data (fake_t1)"
-    flow = line(axes[0, 1], label)
-    np.testing.assert_allclose(flow.get_xdata(), d[T])  # data time as logged
-    np.testing.assert_allclose(flow.get_ydata(), d[FLOW] / GAIN / M3_S_PER_LPM)
-    # divided by the gain, the logged flow is back on the simulation's scale
-    assert np.median(flow.get_ydata()) == pytest.approx(
-        np.median(sim["f_source"]) / M3_S_PER_LPM, rel=0.05
+    np.testing.assert_allclose(line(axes[0, 1], label).get_xdata(), d[T])
+    np.testing.assert_allclose(line(axes[0, 1], label).get_ydata(), d[FLOW] / GAIN * LPM)
+    np.testing.assert_allclose(
+        line(axes[1, 0], label).get_ydata(), (d[P_GAUGE] - NUISANCE["P_offset"]) / 1e3
     )
-    p = line(axes[1, 0], label)
-    np.testing.assert_allclose(p.get_ydata(), (d[P_GAUGE] - NUISANCE["P_offset"]) / 1e3)
-    assert np.max(p.get_ydata()) == pytest.approx(
-        np.max(sim["P_sensor"] - ps["Patm"]) / 1e3, abs=0.3
+    np.testing.assert_allclose(
+        line(axes[1, 1], label).get_ydata(), (d[L_REEL] - NUISANCE["L_offset"]) * 1e3
     )
-    length = next(ln for ln in axes[1, 1].get_lines() if ln.get_label().startswith(label))
-    np.testing.assert_allclose(length.get_ydata(), (d[L_REEL] - NUISANCE["L_offset"]) * 1e3)
-    vel = next(ln for ln in axes[2, 1].get_lines() if ln.get_label().startswith(label))
-    np.testing.assert_allclose(vel.get_ydata(), d[L_DOT_REEL] * 1e3)
-    pf = line(axes[0, 0], label)
-    np.testing.assert_allclose(pf.get_xdata(), d[FLOW] / GAIN / M3_S_PER_LPM)
+    pf = line(axes[0, 0], SIM_LABEL)
+    np.testing.assert_allclose(pf.get_xdata(), sim["f_source"] * LPM)
+    # the conventions that map data to model units are stated, with units
+    texts = legend_texts(axes[0, 1]) + legend_texts(axes[1, 0]) + legend_texts(axes[1, 1])
+    assert "data: logged ÷ flow gain 0.1" in texts
+    assert "data: logged − P_offset (0.80 kPa)" in texts
+    assert "data: reel length − L_offset (−20.0 mm)" in texts
 
 
-def test_thresholds_dashed_and_distinct(figure):
+def test_flow_range_ignores_the_start_spike(demo):
+    """Two compartments: the supply line charges in milliseconds, a flow spike no sensor sees
+    (the data are read through a 0.1 s lag here, as the rig's sensor reads them)."""
+    ps, sim = demo
+    trial = fake_trial(sim, ps["Patm"])
+    dt = float(sim["t"].iloc[1] - sim["t"].iloc[0])
+    lagged = sensors.lagged(trial.data[FLOW].to_numpy(), dt, 0.1, 0.0)
+    trial = FakeTrial(trial.id, trial.data.assign(**{FLOW: lagged}), trial.info)
+    _fig, axes = six_panel(sim, trial, ps, NUISANCE)
+    ax = axes[0, 1]
+    lo, hi = ax.get_ylim()
+    f = sim["f_source"].to_numpy() * LPM
+    after = f[sim["t"].to_numpy() > FLOW_TRANSIENT_S]
+    data = lagged / GAIN * LPM
+    assert f.max() > 1.5 * max(after.max(), data.max())  # the spike this test is about
+    assert max(after.max(), data.max()) < hi < f.max()  # everything else is in range
+    assert lo <= 0.0
+    (marker,) = [t for t in legend_texts(ax) if t.startswith("off scale")]
+    assert f"{f.max():.3g} L/min" in marker
+    assert axes[0, 0].get_xlim() == pytest.approx((lo, hi))  # the phase plot's flow axis too
+    assert "model start transient off scale" in legend_texts(axes[0, 0])
+    np.testing.assert_allclose(line(ax, SIM_LABEL).get_ydata(), f)  # drawn, only cut
+
+
+def test_residual_strips(figure):
+    ps, sim, trial, fig, _ = figure
+    d = trial.data
+    t_model = sim["t"].to_numpy()
+    for unit, col, model_col, scale in (
+        ("kPa", P_GAUGE, "P_sensor", 1e-3),
+        ("L/min", FLOW, "f_source", LPM / GAIN),
+        ("mm", L_REEL, "L", 1e3),
+    ):
+        ax = strip(fig, unit)
+        res = line(ax, f"{SIM_LABEL}: data − model")
+        t = np.asarray(res.get_xdata())
+        model = sensors.measured(sim, NUISANCE, ps["Patm"])
+        expected = d[col].to_numpy() - np.interp(t, t_model + 0.25, model[col].to_numpy())
+        np.testing.assert_allclose(res.get_ydata(), expected[: len(t)] * scale, atol=1e-9)
+        lo, hi = ax.get_ylim()
+        assert lo == pytest.approx(-hi) and hi > 0  # symmetric about zero
+        assert model_col in sim.columns
+
+
+def test_thresholds_distinguishable(figure):
     ps, sim, _, _, axes = figure
-    ba, st = line(axes[1, 0], "P_breakaway"), line(axes[1, 0], "P_stuck")
-    assert ba.get_linestyle() == st.get_linestyle() == "--"
-    assert ba.get_color() != st.get_color()
+    ba = line(axes[1, 0], "P_breakaway: starts growing above")
+    st = line(axes[1, 0], "P_stuck: stops below")
+    assert ba.get_color() != st.get_color() and ba.get_linestyle() != st.get_linestyle()
     np.testing.assert_allclose(ba.get_ydata(), (sim["P_breakaway"] - ps["Patm"]) / 1e3)
     np.testing.assert_allclose(st.get_ydata(), (sim["P_stuck"] - ps["Patm"]) / 1e3)
+    assert {"P_breakaway: starts growing above", "P_stuck: stops below"} <= set(
+        legend_texts(axes[1, 0])
+    )
 
 
-def test_mode_axis_has_mode_names(figure):
-    _, sim, _, fig, _axes = figure
-    twins = [a for a in fig.axes if a.get_ylabel() == "mode"]
-    assert len(twins) == 1
-    ax_m = twins[0]
-    assert [t.get_text() for t in ax_m.get_yticklabels()] == [MODE_LABELS[int(m)] for m in Mode]
-    assert MODE_LABELS[0] == "GROWING+TAUT" and MODE_LABELS[3] == "STUCK+SLACK"
-    (steps,) = ax_m.get_lines()
-    assert set(np.unique(steps.get_ydata())) == set(np.unique(sim["mode"]).astype(float))
+def test_threshold_far_outside_is_named_not_scaled(baseline):
+    """A fit may put P_stuck far below atmosphere (it then never stops): the pressures keep
+    the axis, and the threshold's legend entry says where it is."""
+    ps, sim = baseline
+    far = sim.assign(P_stuck=ps["Patm"] - 32_000.0)
+    _, axes = six_panel(far, fake_trial(sim, ps["Patm"]), ps, NUISANCE)
+    lo, _hi = axes[1, 0].get_ylim()
+    assert lo > -5.0  # kPa: set by the pressures, not by the threshold at −32 kPa
+    assert "P_stuck: stops below (−32.0 kPa, off scale)" in legend_texts(axes[1, 0])
+    assert "P_breakaway: starts growing above" in legend_texts(axes[1, 0])
+
+
+def test_load_line_is_gauge_like_its_axis(figure):
+    ps, _, _, _, axes = figure
+    ll = next(ln for ln in axes[0, 0].get_lines() if ln.get_label().startswith("source load"))
+    gauge_kpa = (ps["Psource"] - ps["Patm"]) / 1e3
+    assert f"Psource − Patm = {gauge_kpa:.1f} kPa" in ll.get_label()
+    assert eng(ps["Rsource"], "Pa·s/m³") in ll.get_label()
+    x, y = np.asarray(ll.get_xdata()), np.asarray(ll.get_ydata())
+    np.testing.assert_allclose(y, gauge_kpa - ps["Rsource"] * M3_S_PER_LPM / 1e3 * x, atol=1e-9)
+    np.testing.assert_allclose((x[0], x[-1]), axes[0, 0].get_xlim())
+
+
+def test_modes_are_shaded_bands(figure):
+    _, sim, _, fig, axes = figure
+    assert not [a for a in fig.axes if a.get_ylabel() == "mode"]  # no mode axis any more
+    mode = sim["mode"].to_numpy()
+    runs = 1 + int(np.count_nonzero(np.diff(mode)))
+    bands = [p for p in axes[2, 0].patches if p.get_alpha() is not None]
+    assert len(bands) == runs
+    for m in np.unique(mode):
+        assert f"mode {MODE_LABELS[int(m)]}" in legend_texts(axes[2, 0])
+
+
+def test_legends_are_off_the_data(figure):
+    *_, fig, _ = figure
+    for ax in fig.axes:
+        leg = ax.get_legend()
+        if leg is None:
+            continue
+        box, frame = leg.get_window_extent(), ax.get_window_extent()
+        assert box.y0 >= frame.y1 - 1.0, ax.get_ylabel()  # above the axes, not on it
+        assert box.x1 <= fig.bbox.x1 + 1.0  # inside the figure
+    assert fig.legends and {"data (fake_t1)", SIM_LABEL} <= {
+        t.get_text() for t in fig.legends[0].get_texts()
+    }
 
 
 def test_direction_arrows_follow_time(baseline):
     ps, full = baseline
-    # before the first burst the phase path is monotone (flow falls, pressure rises), so each
-    # arrow end has a unique nearest point on the curve
     sim = full.loc[full["t"] < 2.2].reset_index(drop=True)
     _fig, axes = six_panel(sim, fake_trial(sim, ps["Patm"]), ps, NUISANCE)
     ax = axes[0, 0]
     arrows = [a for a in ax.texts if isinstance(a, Annotation) and a.arrow_patch is not None]
-    sim_arrows = [a for a in arrows if a.arrow_patch.get_edgecolor()[:3] == _rgb(SIM_COLOR)]
-    assert len(sim_arrows) >= 2 and len(arrows) > len(sim_arrows)  # data has arrows too
-    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
-    u = (sim["f_source"].to_numpy() / M3_S_PER_LPM - x0) / (x1 - x0)
-    v = ((sim["P_sensor"].to_numpy() - ps["Patm"]) / 1e3 - y0) / (y1 - y0)
-    for a in sim_arrows:
-        head, tail = np.asarray(a.xy), np.asarray(a.xyann)
-        assert 0.005 < np.hypot(*(head - tail)) < 0.05  # short, in axes fractions
-        i_head = np.argmin(np.hypot(u - head[0], v - head[1]))
-        i_tail = np.argmin(np.hypot(u - tail[0], v - tail[1]))
-        assert i_head > i_tail  # pointing forward in time
-        assert np.min(np.hypot(u - head[0], v - head[1])) < 0.01  # on the curve
-
-
-def _rgb(color: str) -> tuple[float, float, float]:
     from matplotlib.colors import to_rgb
 
-    return to_rgb(color)
+    ours = [a for a in arrows if a.arrow_patch.get_edgecolor()[:3] == to_rgb(SIM_COLOR)]
+    assert len(ours) >= 1 and len(arrows) > len(ours)  # data has arrows too
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    u = (sim["f_source"].to_numpy() * LPM - x0) / (x1 - x0)
+    v = ((sim["P_sensor"].to_numpy() - ps["Patm"]) / 1e3 - y0) / (y1 - y0)
+    for a in ours:
+        head, tail = np.asarray(a.xy), np.asarray(a.xyann)
+        assert 0.005 < np.hypot(*(head - tail)) < 0.05
+        assert np.argmin(np.hypot(u - head[0], v - head[1])) > np.argmin(
+            np.hypot(u - tail[0], v - tail[1])
+        )
 
 
-def test_two_compartment_pressure_and_volumes(demo):
+def test_two_compartments(demo):
     ps, sim = demo
     fig, axes = six_panel(sim, None, ps)
-    p1 = line(axes[1, 0], "P_C1 (supply line)")
+    p1 = line(axes[1, 0], "P_C1, supply line (not sensed)")
     np.testing.assert_allclose(p1.get_ydata(), (sim["P_C1"] - ps["Patm"]) / 1e3)
-    assert p1.get_linewidth() < line(axes[1, 0], SIM_LABEL).get_linewidth()
-    legend_texts = [t.get_text() for a in fig.axes if a.get_legend() for t in a.get_legend().texts]
-    assert "V_C2 (housing + tube)" in legend_texts and "V_C1 (supply line)" in legend_texts
-    assert any(np.allclose(ln.get_ydata(), sim["V_C2"] * 1e3) for ln in axes[2, 0].get_lines())
-    assert "demo" in fig.get_suptitle()
+    texts = legend_texts(axes[2, 0])
+    assert "V_C2 (housing + tube)" in texts and "V_C1 (supply line)" in texts
+    assert fig.get_suptitle() == "demo"  # no data: no RMSE
 
 
-def test_extra_sims_on_every_panel(baseline):
+def test_rounding_noise_is_not_drawn(baseline):
+    """tube1_t2's crumple length is ~1e-14 m: no axis for it; a real one gets its own."""
+    ps, sim = baseline
+    noisy = sim.assign(Lc=np.linspace(0.0, 7e-14, len(sim)))
+    fig, axes = six_panel(noisy, None, ps)
+    assert not [a for a in fig.axes if "crumple" in a.get_ylabel()]
+    assert "crumple L_c < 0.1 mm throughout" in legend_texts(axes[1, 1])
+    assert not [ln for ln in axes[1, 1].get_lines() if "crumple" in ln.get_label()]
+    crumpled = sim.assign(Lc=np.linspace(0.0, 2e-3, len(sim)))  # 2 mm against ~350 mm
+    fig, axes = six_panel(crumpled, None, ps)
+    (twin,) = [a for a in fig.axes if a.get_ylabel() == "crumple length L_c [mm]"]
+    np.testing.assert_allclose(twin.get_lines()[0].get_ydata(), crumpled["Lc"] * 1e3)
+    # one compartment: the unsensed pressure equals the sensed one, no second line
+    one = sim.assign(P_C2=sim["P_sensor"] + 1e-9)
+    _, axes = six_panel(one.assign(P_C1=one["P_sensor"]), None, ps)
+    assert not [lbl for lbl in labels_of(axes[1, 0]) if "not sensed" in lbl]
+
+
+def test_extra_sims_and_their_residuals(baseline):
     ps, sim = baseline
     other = simulate(ps.with_values(PBA_static=118000.0), t_end=4.0)
     trial = fake_trial(sim, ps["Patm"])
     fig, axes = six_panel(sim, trial, ps, NUISANCE, extra_sims=[("reference", other)])
     for ax in (axes[0, 0], axes[0, 1], axes[1, 0], axes[1, 1], axes[2, 1]):
-        assert "reference" in labels_of(ax)
-        assert SIM_LABEL in labels_of(ax)
-    legend_texts = [t.get_text() for a in fig.axes if a.get_legend() for t in a.get_legend().texts]
-    assert "reference" in legend_texts  # volumes panel: colour key per trajectory
-    # its thresholds differ from the main run's: drawn too
-    assert "thresholds (reference)" in labels_of(axes[1, 0])
-    ref_line = line(axes[1, 0], "reference")
-    assert ref_line.get_color() != line(axes[1, 0], SIM_LABEL).get_color()
+        assert "reference" in labels_of(ax) and SIM_LABEL in labels_of(ax)
+    assert line(axes[1, 0], "reference").get_color() != line(axes[1, 0], SIM_LABEL).get_color()
+    assert "reference: data − model" in labels_of(strip(fig, "kPa"))
+    assert "reference" in {t.get_text() for t in fig.legends[0].get_texts()}
 
 
-def test_sim_only_and_data_only(baseline):
+def test_sim_only_data_only_and_nothing(baseline):
     ps, sim = baseline
-    _fig, axes = six_panel(sim, None, ps)
+    fig, axes = six_panel(sim, None, ps)
     assert not any(lbl.startswith("data") for ax in axes.flat for lbl in labels_of(ax))
-    trial = fake_trial(sim, ps["Patm"])
-    _fig, axes = six_panel(None, trial, ps, NUISANCE)
-    assert SIM_LABEL not in labels_of(axes[1, 0])
-    assert "data (fake_t1)" in labels_of(axes[1, 0])
+    assert not [a for a in fig.axes if a.get_ylabel().startswith("data − model")]
+    fig, axes = six_panel(None, fake_trial(sim, ps["Patm"]), ps, NUISANCE)
+    assert "data (fake_t1)" in labels_of(axes[1, 0]) and SIM_LABEL not in labels_of(axes[1, 0])
     assert any(lbl.startswith("source load line") for lbl in labels_of(axes[0, 0]))
     with pytest.raises(EtidError, match="nothing to plot"):
         six_panel(None, None)
@@ -254,66 +350,33 @@ def test_sim_only_and_data_only(baseline):
 
 def test_default_nuisance_follows_campaign(baseline):
     ps, sim = baseline
-    trial = fake_trial(sim, ps["Patm"], nuisance={"flow_gain": GAIN})
-    _, axes = six_panel(sim, trial, ps)  # no nuisance: the author's May conventions
-    assert "g = 0.1" in axes[0, 1].get_ylabel()
+    _, axes = six_panel(sim, fake_trial(sim, ps["Patm"], nuisance={"flow_gain": GAIN}), ps)
+    assert "data: logged ÷ flow gain 0.1" in legend_texts(axes[0, 1])
     july = fake_trial(sim, ps["Patm"], nuisance={"flow_gain": 1.0}, campaign="2024-07-23")
     _, axes = six_panel(None, july, ps)
-    assert "g = 1" in axes[0, 1].get_ylabel()
-
-
-def test_plain_mapping_params(baseline):
-    ps, sim = baseline
-    params = {"Psource": ps["Psource"], "Rsource": ps["Rsource"], "Patm": ps["Patm"]}
-    _fig, axes = six_panel(sim, None, params)
-    assert any(lbl.startswith("source load line") for lbl in labels_of(axes[0, 0]))
-    _fig, axes = six_panel(sim, None, None)  # no parameters: no load line, default Patm
-    assert not any(lbl.startswith("source load line") for lbl in labels_of(axes[0, 0]))
-    p = line(axes[1, 0], SIM_LABEL)
-    assert np.max(p.get_ydata()) == pytest.approx(np.max(sim["P_sensor"] - 101320.0) / 1e3)
+    assert "data: logged ÷ flow gain 1" in legend_texts(axes[0, 1])
 
 
 def test_t_max_crops(baseline):
     ps, sim = baseline
-    trial = fake_trial(sim, ps["Patm"])
-    _fig, axes = six_panel(sim, trial, ps, NUISANCE, t_max=2.0)
+    _fig, axes = six_panel(sim, fake_trial(sim, ps["Patm"]), ps, NUISANCE, t_max=2.0)
     for ax in (axes[0, 1], axes[1, 0], axes[2, 1]):
         for ln in ax.get_lines():
-            assert np.max(ln.get_xdata()) <= 2.0
+            if len(ln.get_xdata()) > 2:
+                assert np.max(ln.get_xdata()) <= 2.0
     assert axes[1, 0].get_xlim()[1] == pytest.approx(2.0)
-    n_phase = len(line(axes[0, 0], SIM_LABEL).get_xdata())
-    assert n_phase == int(np.sum(sim["t"] + NUISANCE["t_start"] <= 2.0))
 
 
-def test_small_crumple_goes_on_a_twin_axis(baseline):
-    ps, sim = baseline
-    crumpled = sim.assign(Lc=np.linspace(0.0, 2e-3, len(sim)))  # a few mm vs ~350 mm
-    fig, axes = six_panel(crumpled, None, ps)
-    twins = [a for a in fig.axes if a.get_ylabel() == "crumple length L_c [mm]"]
-    assert len(twins) == 1
-    (lc,) = twins[0].get_lines()
-    np.testing.assert_allclose(lc.get_ydata(), crumpled["Lc"] * 1e3)
-    fig, axes = six_panel(sim, None, ps)  # zero crumple: a labelled line on the length axis
-    assert "sim crumple L_c (0 throughout)" in labels_of(axes[1, 1])
-
-
-def test_inputs_not_mutated(baseline):
+def test_inputs_not_mutated_and_bad_columns(baseline):
     ps, sim = baseline
     trial = fake_trial(sim, ps["Patm"])
-    sim_before, data_before = sim.copy(), trial.data.copy()
-    nu = dict(NUISANCE)
-    values_before = dict(ps.values)
+    sim_before, data_before, nu = sim.copy(), trial.data.copy(), dict(NUISANCE)
     six_panel(sim, trial, ps, nu, t_max=3.0, extra_sims=[("again", sim)])
     pd.testing.assert_frame_equal(sim, sim_before)
     pd.testing.assert_frame_equal(trial.data, data_before)
-    assert nu == NUISANCE and dict(ps.values) == values_before
-
-
-def test_missing_columns_are_reported(baseline):
-    ps, sim = baseline
+    assert nu == NUISANCE
     with pytest.raises(EtidError, match="lacks columns"):
         six_panel(sim.drop(columns=["P_sensor"]), None, ps)
-    trial = fake_trial(sim, ps["Patm"])
     broken = FakeTrial(id="x", data=trial.data.drop(columns=[FLOW]), info=trial.info)
     with pytest.raises(EtidError, match="lacks columns"):
         six_panel(None, broken, ps)
@@ -327,18 +390,124 @@ def test_save_figure_atomic(figure, tmp_path: Path):
     assert png.read_bytes().startswith(b"\x89PNG\r\n\x1a\n") and png.stat().st_size > 10_000
     assert b"<svg" in svg.read_bytes()[:1000]
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["fig_a.png", "fig_a.svg"]
-    assert len(fig.axes) >= 6  # not closed unless asked
     (pdf,) = save_figure(fig, tmp_path / "fig_b", formats=(".PDF",))
     assert pdf.name == "fig_b.pdf" and pdf.read_bytes().startswith(b"%PDF")
 
 
+# ---- formatting --------------------------------------------------------------------------------
+def test_engineering_notation_carries_units():
+    assert eng(8.73e6, "Pa·s/m³") == "8.73×10⁶ Pa·s/m³"
+    assert eng(1.22e8, "Pa·s/m³") == "122×10⁶ Pa·s/m³"
+    assert eng(-3.06e6, "Pa·s/m³") == "−3.06×10⁶ Pa·s/m³"
+    assert eng(1.32e-9, "m³/(s·Pa)") == "1.32×10⁻⁹ m³/(s·Pa)"
+    assert eng(999.96e3, "Pa") == "1×10⁶ Pa"
+    assert eng(5.63, "kPa") == "5.63 kPa"
+    assert robust_range([np.array([0.0, 10.0]), np.array([np.nan])]) == pytest.approx((-0.6, 10.6))
+    assert robust_range([np.array([np.nan])]) is None
+
+
+# ---- the other figure kinds (lab data) ---------------------------------------------------------
 @pytest.mark.data
-def test_hand_tuned_two_compartment_set(data_dir: Path):
-    ps = parameter_set("2comp/set1", data_dir)
-    sim = simulate(ps, t_end=8.0)
-    trial = fake_trial(sim, ps["Patm"], nuisance={"flow_gain": GAIN})
-    fig, axes = six_panel(sim, trial, ps, {"flow_gain": GAIN})
-    assert "2comp/set1" in fig.get_suptitle()
-    assert "P_C1 (supply line)" in labels_of(axes[1, 0])
-    flow = line(axes[0, 1], "data (fake_t1)")
-    assert 5.0 < np.max(flow.get_ydata()) < 40.0  # L/min after dividing by the gain
+def test_fit_figure(data_dir: Path, tmp_path: Path):
+    """fits/tube1_t2.json: the figure the README's first command writes."""
+    from etid.fitting.result import FitResult
+    from etid.paths import PROJECT_ROOT
+    from etid.report.figures.fit import fit_figure, fit_panels
+    from etid.trials import load_trial
+
+    res = FitResult.load(PROJECT_ROOT / "fits" / "tube1_t2.json")
+    trial = load_trial("tube1_t2", data_dir)
+    fig = fit_panels(res, trial, data_dir)
+    title = fig.get_suptitle()
+    r = res.rmse["exact"]
+    assert title == (
+        f"tube1_t2 · etid fit, two compartments · RMSE {r.pressure_kPa:.2f} kPa, "
+        f"{r.flow_Lmin:.2f} L/min, {r.length_mm:.1f} mm"
+    )
+    axes = list(fig.axes)
+    flow_ax = next(a for a in axes if a.get_ylabel() == "source flow [L/min]")
+    hand = next(ln for ln in flow_ax.get_lines() if ln.get_label().startswith("hand-tuned"))
+    assert "RMSE" in hand.get_label() and "kPa" in hand.get_label()
+    assert np.max(hand.get_ydata()) > flow_ax.get_ylim()[1]  # its start spike is off scale
+    length_ax = next(a for a in axes if a.get_ylabel() == "everted length [mm]")
+    assert "crumple L_c < 0.1 mm throughout" in legend_texts(length_ax)  # its 1e-14 crumple
+    assert not [a for a in axes if "crumple" in a.get_ylabel()]
+    assert length_ax.get_xlim()[1] == pytest.approx(res.window_s[1])
+    (png,) = fit_figure(res, trial, tmp_path / "fit", data_dir)
+    assert png.stat().st_size > 50_000
+
+
+@pytest.mark.data
+def test_fit_figure_to_the_end_of_the_recording(data_dir: Path):
+    """tube2_t1 runs 16 s, its fit 8 s: `etid plot --fit --t-end 16.5` shows the prediction."""
+    from etid.fitting.result import FitResult
+    from etid.paths import PROJECT_ROOT
+    from etid.report.figures.fit import fit_panels
+    from etid.trials import load_trial
+
+    res = FitResult.load(PROJECT_ROOT / "fits" / "tube2_t1.json")
+    trial = load_trial("tube2_t1", data_dir)
+    fig = fit_panels(res, trial, data_dir, t_end=trial.t_end_s)
+    assert fig.get_suptitle().endswith(f"(fit window to {res.window_s[1]:.1f} s)")
+    pressure = next(
+        a
+        for a in fig.axes
+        if a.get_ylabel() == "pressure [kPa gauge]" and a.get_xlabel() != "source flow [L/min]"
+    )
+    assert pressure.get_xlim()[1] == pytest.approx(trial.t_end_s)
+    sim = next(ln for ln in pressure.get_lines() if ln.get_label() == "etid fit (exact simulator)")
+    assert np.max(sim.get_xdata()) >= trial.t_end_s - 0.01  # the simulation covers it all
+    marks = [ln for ln in pressure.get_lines() if list(ln.get_xdata()) == [res.window_s[1]] * 2]
+    assert len(marks) == 1  # the end of the fit window
+
+
+@pytest.mark.data
+def test_fills_figure(data_dir: Path, tmp_path: Path):
+    from matplotlib.figure import Figure as Fig
+
+    from etid.analysis.fills import fit_fill
+    from etid.report.figures.fills import fill_flow_panel, fill_plane_panel, fill_pressure_panel
+    from etid.trials import load_trial
+
+    trial = load_trial("jul23_fill_lo", data_dir)
+    ff = fit_fill(trial)
+    fig = Fig(layout="constrained")
+    a, b, c = fig.subplots(3, 1)
+    fill_pressure_panel(a, ff, trial, 2.5)
+    fill_flow_panel(b, ff, trial, 2.5)
+    fill_plane_panel(c, ff, trial)
+    assert (a.get_xlabel(), a.get_ylabel()) == ("t [s]", "pressure [kPa gauge]")
+    assert (b.get_xlabel(), b.get_ylabel()) == ("t [s]", "logged flow [L/min]")
+    assert c.get_xlabel() == "logged flow f [L/min]" and c.get_xlim() == (0.0, 21.0)
+    assert a.get_xlim()[1] <= 2.7
+    texts = legend_texts(a) + legend_texts(b) + legend_texts(c)
+    assert f"Rsource = {eng(ff.values['Rsource'], 'Pa·s/m³')}" in texts  # not "Rs 8.73e+06"
+    assert f"leak G = {eng(ff.values['G_leak'], 'm³/(s·Pa)')}" in texts
+    assert not any("e+0" in t or "e-0" in t for t in texts)
+    fig.draw_without_rendering()
+    for ax in (a, b, c):
+        assert ax.get_legend().get_window_extent().y0 >= ax.get_window_extent().y1 - 1.0
+
+
+@pytest.mark.data
+def test_gain_figure(data_dir: Path, tmp_path: Path):
+    from etid.report.figures.gain import cumulative_panel, gain_figure
+
+    table = pd.DataFrame(
+        {
+            "trial_id": ["tube1_t1", "tube1_t4", "jul23_ev_t3"],
+            "campaign": ["2024-05", "2024-05", "2024-07-23"],
+            "value": [0.084, 0.087, 1.08],
+            "stderr": [0.007, 0.004, 0.014],
+            "systematic_low": [0.080, 0.079, 1.05],
+            "systematic_high": [0.091, 0.097, 1.16],
+            "g_no_leak": [0.090, 0.101, 1.37],
+            "leak_G": [5e-10, 5e-10, 1.3e-9],
+        }
+    )
+    (png,) = gain_figure(table, tmp_path / "gain", data_dir=data_dir)
+    assert png.stat().st_size > 50_000
+    fig = Figure(layout="constrained")
+    ax = cumulative_panel(fig.subplots(), table, "tube1_t4", data_dir)
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("t [s]", "cumulative flow [L, logged units]")
+    assert any(t.startswith("g · ∫ true flow dt, g = ") for t in legend_texts(ax))

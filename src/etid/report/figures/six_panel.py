@@ -1,26 +1,32 @@
 """The seed document's six-panel figure: a trial's data overlaid on simulated trajectories.
 
-:func:`six_panel` draws the layout of the seed's figures 1, 3, 4 and 6 (3 × 2 panels):
+:func:`six_panel` prepares the data once (:func:`prepare`, a :class:`PanelData`) and draws the
+seed's 3 × 2 layout (figures 1, 3, 4 and 6) with one function per panel, each taking an
+:class:`~matplotlib.axes.Axes` and returning it, so a panel can be drawn on its own:
 
-==========================  ===============================================================
-panel                       content
-==========================  ===============================================================
-[0, 0] phase plot           pressure [kPa gauge] against source flow [L/min], with direction
-                            arrows and the source load line P = (Psource − Patm) − Rsource·f
-[0, 1] flow                 source flow [L/min]; data divided by the flow-sensor gain
-[1, 0] pressure             sensed pressure [kPa gauge], the other compartment, the switching
-                            thresholds P_breakaway and P_stuck
-[1, 1] length               everted length [mm] (data: reel length − L_offset), crumple L_c
-[2, 0] volumes and mode     V_et, V_C2, V_C1 [L]; the combined mode (twin axis)
-[2, 1] velocity             growth speed [mm/s]
-==========================  ===============================================================
+=======================  ==================================================================
+panel                    content
+=======================  ==================================================================
+:func:`phase_panel`      pressure [kPa gauge] against source flow [L/min], direction arrows,
+                         the source load line P − Patm = (Psource − Patm) − Rsource·f
+:func:`flow_panel`       source flow [L/min]; data divided by the flow-sensor gain
+:func:`pressure_panel`   sensed pressure [kPa gauge], the unsensed compartment, the two
+                         switching thresholds (break-away green dashed, stuck red dotted)
+:func:`length_panel`     everted length [mm] (data: reel length − L_offset), crumple L_c
+:func:`volume_panel`     volumes V_et, V_C2, V_C1 [L] over the mode, drawn as shaded bands
+:func:`velocity_panel`   growth speed [mm/s]
+=======================  ==================================================================
+
+Beneath the flow, pressure and length panels, :func:`residual_panel` draws data − model in
+the panel's units (the model read through :func:`etid.model.sensors.sensed_at` at the data's
+times). Every time axis is the data's time, ``t [s]`` (the model starts at ``t_start``).
+The flow panel's range ignores the model's first :data:`FLOW_TRANSIENT_S` (the supply line
+charging from atmosphere, a spike no sensor resolves) and says where the cut peak went; a
+series that varies less than its physical resolution (``style.resolved``) is not drawn.
 
 Data are mapped into model units with the nuisance parameters
-(:func:`etid.sensors.data_in_model_units`: flow / ``flow_gain``, pressure − ``P_offset``,
-length − ``L_offset``); time axes show the data's time (model time + ``t_start``).
-
-The module uses matplotlib's object-oriented API only (:class:`matplotlib.figure.Figure`, no
-pyplot state), so it works headless and never changes the backend.
+(:func:`etid.model.sensors.data_in_model_units`: flow / ``flow_gain``, pressure − ``P_offset``,
+length − ``L_offset``).
 
 >>> from etid.parameter_sets import parameter_set
 >>> from etid.report.figures.six_panel import six_panel
@@ -33,9 +39,8 @@ pyplot state), so it works headless and never changes the backend.
 
 from __future__ import annotations
 
-import io
 from collections.abc import Mapping, Sequence
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -43,8 +48,8 @@ import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
-from etid._io import atomic_write_bytes
 from etid.constants import (
     FLOW,
     L_DOT_REEL,
@@ -58,70 +63,135 @@ from etid.constants import (
 )
 from etid.errors import EtidError
 from etid.model.registry import REGISTRY
-from etid.model.sensors import author_nuisance, data_in_model_units, nuisance_values
+from etid.model.sensors import author_nuisance, data_in_model_units, nuisance_values, sensed_at
 from etid.parameter_sets import ParameterSet
+from etid.report.figures.style import (
+    DATA_COLOR,
+    EXTRA_COLORS,
+    LENGTH_RESOLUTION_M,
+    PRESSURE_RESOLUTION_PA,
+    SIM_COLOR,
+    eng,
+    finish_axes,
+    legend_above,
+    resolved,
+    robust_range,
+    save_figure,
+)
 
-__all__ = ["MODE_LABELS", "save_figure", "six_panel"]
+__all__ = [
+    "MODE_COLORS",
+    "MODE_LABELS",
+    "PanelData",
+    "flow_panel",
+    "length_panel",
+    "phase_panel",
+    "prepare",
+    "pressure_panel",
+    "residual_panel",
+    "save_figure",
+    "six_panel",
+    "velocity_panel",
+    "volume_panel",
+]
 
-FIGSIZE = (13.0, 11.0)
-SIM_COLOR = "tab:blue"
-DATA_COLOR = "0.15"
-EXTRA_COLORS = ("tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+FIGSIZE = (13.0, 13.5)
+BREAKAWAY_STYLE = {"color": "tab:green", "ls": "--", "lw": 1.3}
+STUCK_STYLE = {"color": "tab:red", "ls": ":", "lw": 1.6}
 OTHER_COMPARTMENT_COLOR = "tab:cyan"
-BREAKAWAY_COLOR = "tab:green"
-STUCK_COLOR = "tab:red"
 LOAD_LINE_COLOR = "0.45"
-MODE_COLOR = "tab:red"
-LEGEND_FONTSIZE = 7
 N_ARROWS = 4
 ARROW_STEP = 0.015
 """Length of a direction arrow's shaft, as a fraction of the axes (normalised units)."""
 CRUMPLE_TWIN_FRACTION = 0.05
 """A crumple length below this fraction of the largest length is drawn on a twin axis."""
+FLOW_TRANSIENT_S = 0.25
+"""The model's first 0.25 s (the supply line charging) do not set the flow range."""
+RESIDUAL_SIGNALS = {"pressure": "kPa", "flow": "L/min", "length": "mm"}
 
 MODE_LABELS: dict[int, str] = {int(m): m.name.replace("_", "+") for m in Mode}
-"""Tick labels of the mode axis: ``{0: "GROWING+TAUT", 1: "GROWING+SLACK", ...}``."""
+"""``{0: "GROWING+TAUT", 1: "GROWING+SLACK", 2: "STUCK+TAUT", 3: "STUCK+SLACK"}``."""
+MODE_COLORS = {0: "tab:green", 1: "tab:olive", 2: "0.55", 3: "tab:orange"}
+"""Band colours of the modes in :func:`volume_panel`."""
 
-_KPA = 1.0e-3
-_MM = 1.0e3
-_LITRE = 1.0e3
+_KPA, _MM, _LITRE, _LPM = 1.0e-3, 1.0e3, 1.0e3, 1.0 / M3_S_PER_LPM
+_SIM_COLUMNS = (
+    *("t", "L", "L_dot", "Lc", "mode", "P_C1", "P_C2", "P_sensor", "f_source"),
+    *("V_C1", "V_C2", "V_et", "P_breakaway", "P_stuck"),
+)
 
 
-# ---- small helpers -------------------------------------------------------------------------
+# ---- data preparation -------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Run:
+    """One simulated trajectory: simulator columns (SI) at data times ``t`` [s]."""
+
+    label: str
+    color: str
+    main: bool
+    t: np.ndarray
+    frame: pd.DataFrame
+
+
+@dataclass(frozen=True)
+class PanelData:
+    """What the panels draw (built by :func:`prepare`; the inputs are never modified).
+
+    Attributes:
+        runs: the trajectories, the main one (if any) first.
+        data: the trial in plot units, or None: ``t`` [s], ``P_kPa`` (gauge − P_offset),
+            ``flow_Lmin`` (÷ flow gain), ``L_mm`` (− L_offset), ``L_dot_mm_s``.
+        data_label: the data's legend entry.
+        residuals: run label → data − model at the data's times: ``t``, ``pressure`` [kPa],
+            ``flow`` [L/min, ÷ gain], ``length`` [mm].
+        P_atm: the model's atmospheric pressure [Pa].
+        nuisance: the sensor parameters the data were mapped with.
+        load_line: (Psource − Patm [Pa], Rsource [Pa·s/m³]), or None.
+        compartments: names of ``C1`` and ``C2``.
+        flow_limits: the flow axis [L/min] (the initial transient ignored).
+        t_limits: the time axis [s].
+    """
+
+    runs: tuple[Run, ...]
+    data: pd.DataFrame | None
+    data_label: str
+    residuals: dict[str, pd.DataFrame]
+    P_atm: float
+    nuisance: dict[str, float]
+    load_line: tuple[float, float] | None
+    compartments: dict[str, str]
+    flow_limits: tuple[float, float] | None
+    t_limits: tuple[float, float]
+
+    @property
+    def main(self) -> Run | None:
+        return self.runs[0] if self.runs and self.runs[0].main else None
+
+    def rmse_text(self, label: str) -> str | None:
+        """``RMSE 0.55 kPa, 0.88 L/min, 13.9 mm`` of a run's residuals as drawn (None
+        without data)."""
+        res = self.residuals.get(label)
+        if res is None or not len(res):
+            return None
+        p, f, length = (float(np.sqrt(np.nanmean(res[c] ** 2))) for c in RESIDUAL_SIGNALS)
+        return f"RMSE {p:.2f} kPa, {f:.2f} L/min, {length:.1f} mm"
+
+
 def _param(params: ParameterSet | Mapping[str, float] | None, name: str) -> float | None:
-    """A parameter's value from a set or mapping (registry default for a set; None if absent
-    from a plain mapping that lacks it and has no default)."""
-    if params is None:
-        return None
     if isinstance(params, ParameterSet):
         return float(params[name])
-    if name in params:
+    if params is not None and name in params:
         return float(params[name])
     return None
 
 
-def _patm(params: ParameterSet | Mapping[str, float] | None) -> float:
-    value = _param(params, "Patm")
-    return float(REGISTRY["Patm"].default) if value is None else value
-
-
-def _set_name(params: ParameterSet | Mapping[str, float] | None) -> str | None:
-    if isinstance(params, ParameterSet):
-        return params.name
-    return None
-
-
-def _split(params: ParameterSet | Mapping[str, float] | None) -> str | None:
-    """The compartment split the set was made for (None when unknown)."""
+def _compartment_names(params: Any) -> dict[str, str]:
+    split = None
     if isinstance(params, ParameterSet):
         try:
-            return params.options().split
+            split = params.options().split
         except EtidError:
-            return None
-    return None
-
-
-def _compartment_names(split: str | None) -> dict[str, str]:
+            split = None
     if split == SPLIT_SUPPLY_LINE:
         return {"C1": "supply line", "C2": "housing + tube"}
     if split == SPLIT_HOUSING:
@@ -129,146 +199,453 @@ def _compartment_names(split: str | None) -> dict[str, str]:
     return {"C1": "compartment 1", "C2": "compartment 2"}
 
 
-def _finite(*arrays: np.ndarray) -> np.ndarray:
-    keep = np.ones(len(arrays[0]), dtype=bool)
-    for a in arrays:
-        keep &= np.isfinite(a)
-    return keep
-
-
-def _sim_time(sim: pd.DataFrame, t_start: float) -> np.ndarray:
-    return sim["t"].to_numpy(dtype=float) + t_start
-
-
-def _crop(df: pd.DataFrame, t: np.ndarray, t_max: float | None) -> tuple[pd.DataFrame, np.ndarray]:
-    """Rows with data time ``t <= t_max`` (a new frame; the input is untouched)."""
-    if t_max is None:
-        return df, t
-    keep = t <= t_max
-    return df.loc[keep].reset_index(drop=True), t[keep]
-
-
-def _check_sim(sim: pd.DataFrame, label: str) -> None:
-    needed = (
-        "t",
-        "L",
-        "L_dot",
-        "Lc",
-        "mode",
-        "P_C1",
-        "P_C2",
-        "P_sensor",
-        "f_source",
-        "V_C1",
-        "V_C2",
-        "V_et",
-        "P_breakaway",
-        "P_stuck",
-    )
-    missing = [c for c in needed if c not in sim.columns]
+def _check_columns(frame: pd.DataFrame, needed: Sequence[str], what: str) -> None:
+    missing = [c for c in needed if c not in frame.columns]
     if missing:
-        raise EtidError(
-            f"six_panel: trajectory {label!r} lacks columns {missing} (expected "
-            "the columns of etid.simulate)"
-        )
+        raise EtidError(f"six_panel: {what} lacks columns {missing} (expected {needed})")
 
 
-def _two_compartment(sim: pd.DataFrame) -> str | None:
-    """Which compartment column is *not* the sensed one (None for one-compartment runs)."""
-    ps = sim["P_sensor"].to_numpy(dtype=float)
-    for col in ("P_C1", "P_C2"):
-        other = sim[col].to_numpy(dtype=float)
-        if np.any(other > 0) and not np.allclose(other, ps, rtol=0.0, atol=1e-6):
-            return col
-    return None
+def _runs(sim, sim_label, extra_sims, t0: float, t_max: float | None) -> tuple[Run, ...]:
+    pairs = ([(sim_label, sim, SIM_COLOR, True)] if sim is not None else []) + [
+        (label, frame, EXTRA_COLORS[k % len(EXTRA_COLORS)], False)
+        for k, (label, frame) in enumerate(extra_sims)
+    ]
+    runs = []
+    for label, frame, color, main in pairs:
+        _check_columns(frame, _SIM_COLUMNS, f"trajectory {label!r}")
+        t = frame["t"].to_numpy(dtype=float) + t0
+        keep = t <= t_max if t_max is not None else np.ones(len(t), bool)
+        runs.append(Run(label, color, main, t[keep], frame.loc[keep].reset_index(drop=True)))
+    return tuple(runs)
 
 
-def _smooth(a: np.ndarray, width: int) -> np.ndarray:
-    if width <= 1 or len(a) < width:
-        return a
-    kernel = np.ones(width) / width
-    pad = width // 2
-    padded = np.concatenate([np.full(pad, a[0]), a, np.full(width - 1 - pad, a[-1])])
-    return np.convolve(padded, kernel, mode="valid")
+def _data_table(trial: Any, nu: Mapping[str, float], P_atm: float, t_max: float | None):
+    raw = trial.data
+    _check_columns(raw, (T, P_GAUGE, FLOW, L_REEL), f"trial {trial.id!r}")
+    model = data_in_model_units(raw, nu, P_atm)
+    speed = raw[L_DOT_REEL].to_numpy(float) if L_DOT_REEL in raw else np.full(len(raw), np.nan)
+    data = pd.DataFrame(
+        {
+            "t": raw[T].to_numpy(dtype=float),
+            "P_kPa": (model["P_sensor"].to_numpy() - P_atm) * _KPA,
+            "flow_Lmin": model["f_source"].to_numpy() * _LPM,
+            "L_mm": model["L"].to_numpy() * _MM,
+            "L_dot_mm_s": speed * _MM,
+        }
+    )
+    return data if t_max is None else data.loc[data["t"] <= t_max].reset_index(drop=True)
 
 
-def _direction_arrows(
-    ax: Axes, x: np.ndarray, y: np.ndarray, color: str, n: int = N_ARROWS, smooth: int = 1
-) -> None:
-    """Arrows along the curve (x, y) in its direction of travel, spaced evenly by arc length
-    measured in axes-normalised coordinates (call after the axes limits are final)."""
-    keep = _finite(x, y)
+def _residuals(run: Run, raw: pd.DataFrame, nu: Mapping[str, float], P_atm: float, t_max):
+    """Data − model readings at the data's times inside the run, in the panels' units."""
+    t = raw[T].to_numpy(dtype=float)
+    inside = (t >= run.t[0]) & (t <= (run.t[-1] if t_max is None else min(t_max, run.t[-1])))
+    outputs = {c: run.frame[c].to_numpy(float) for c in ("P_sensor", "f_source", "L", "L_dot")}
+    t_model = run.t - nu["t_start"]
+    model = sensed_at(t[inside], t_model, outputs, nu, P_atm)
+    d = raw.loc[inside]
+    return pd.DataFrame(
+        {
+            "t": t[inside],
+            "pressure": (d[P_GAUGE].to_numpy() - model["pressure"]) * _KPA,
+            "flow": (d[FLOW].to_numpy() - model["flow"]) / nu["flow_gain"] * _LPM,
+            "length": (d[L_REEL].to_numpy() - model["length"]) * _MM,
+        }
+    )
+
+
+def prepare(
+    sim: pd.DataFrame | None,
+    trial: Any = None,
+    params: ParameterSet | Mapping[str, float] | None = None,
+    nuisance: Mapping[str, float] | None = None,
+    *,
+    t_max: float | None = None,
+    sim_label: str = "exact simulation",
+    extra_sims: Sequence[tuple[str, pd.DataFrame]] = (),
+) -> PanelData:
+    """Everything :func:`six_panel` draws, in plot units (arguments as there)."""
+    if sim is None and trial is None and not extra_sims:
+        raise EtidError("six_panel: nothing to plot (expected a trajectory, a trial or both)")
+    P_atm = _param(params, "Patm") or float(REGISTRY["Patm"].default)
+    campaign = getattr(getattr(trial, "info", None), "campaign", None)
+    if nuisance is None and trial is not None and campaign is not None:
+        nu = author_nuisance(str(campaign), P_atm)
+    else:
+        nu = nuisance_values(nuisance)
+    runs = _runs(sim, sim_label, extra_sims, nu["t_start"], t_max)
+    data = _data_table(trial, nu, P_atm, t_max) if trial is not None else None
+    residuals = {}
+    if trial is not None:
+        residuals = {r.label: _residuals(r, trial.data, nu, P_atm, t_max) for r in runs if len(r.t)}
+    flows = [
+        r.frame["f_source"].to_numpy(float)[r.t - r.t[0] > FLOW_TRANSIENT_S] * _LPM
+        for r in runs
+        if len(r.t)
+    ]
+    flow_limits = robust_range([*flows, *([data["flow_Lmin"]] if data is not None else [])])
+    if flow_limits is not None:
+        flow_limits = (min(flow_limits[0], 0.0), flow_limits[1])
+    times = [r.t for r in runs if len(r.t)] + ([data["t"].to_numpy()] if data is not None else [])
+    t_lo = min(float(np.min(a)) for a in times if len(a)) if times else 0.0
+    t_hi = t_max if t_max is not None else max(float(np.max(a)) for a in times if len(a))
+    Ps, Rs = _param(params, "Psource"), _param(params, "Rsource")
+    return PanelData(
+        runs=runs,
+        data=data,
+        data_label=f"data ({trial.id})" if trial is not None else "data",
+        residuals=residuals,
+        P_atm=P_atm,
+        nuisance=nu,
+        load_line=(Ps - P_atm, Rs) if Ps is not None and Rs is not None else None,
+        compartments=_compartment_names(params),
+        flow_limits=flow_limits,
+        t_limits=(min(t_lo, 0.0), t_hi),
+    )
+
+
+# ---- drawing helpers -------------------------------------------------------------------------
+def _style(run: Run) -> dict[str, Any]:
+    return {
+        "color": run.color,
+        "lw": 1.5 if run.main else 1.1,
+        "ls": "-" if run.main else (0, (5, 1.5)),
+        "label": run.label,
+        "zorder": 2.5 if run.main else 2.2,
+    }
+
+
+def _data_style(d: PanelData) -> dict[str, Any]:
+    return {"color": DATA_COLOR, "lw": 0.9, "alpha": 0.85, "label": d.data_label, "zorder": 2.0}
+
+
+def _signed(value: float, decimals: int) -> str:
+    return f"{value:.{decimals}f}".replace("-", "−")
+
+
+def _note(text: str) -> Patch:
+    """A legend entry that is text only (a convention or a remark, no line)."""
+    return Patch(fc="none", ec="none", label=text)
+
+
+def _gauge_kPa(d: PanelData, values: pd.Series) -> np.ndarray:
+    return (values.to_numpy(dtype=float) - d.P_atm) * _KPA
+
+
+def _direction_arrows(ax: Axes, x: np.ndarray, y: np.ndarray, color: str, smooth: int) -> None:
+    """Arrows along (x, y) in its direction of travel, evenly spaced by arc length in axes
+    coordinates (call once the limits are final); only inside the axes."""
+    keep = np.isfinite(x) & np.isfinite(y)
     x, y = x[keep], y[keep]
-    if len(x) < 3:
-        return
     (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
-    if x1 == x0 or y1 == y0:
+    if len(x) < 3 or x1 == x0 or y1 == y0:
         return
-    u = _smooth((x - x0) / (x1 - x0), smooth)
-    v = _smooth((y - y0) / (y1 - y0), smooth)
-    inside = (u >= 0) & (u <= 1) & (v >= 0) & (v <= 1)
+    kernel = np.ones(smooth) / smooth if 1 < smooth < len(x) else np.ones(1)
+    u = np.convolve((x - x0) / (x1 - x0), kernel, mode="same")
+    v = np.convolve((y - y0) / (y1 - y0), kernel, mode="same")
     s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(u), np.diff(v)))])
-    total = s[-1]
-    if not total > 0:
-        return
-    for k in range(n):
-        s_head = total * (k + 0.5) / n
-        s_tail = max(0.0, s_head - ARROW_STEP)
-        i_head = min(int(np.searchsorted(s, s_head)), len(s) - 1)
-        if not inside[i_head]:
-            continue
-        uh, vh = np.interp(s_head, s, u), np.interp(s_head, s, v)
-        ut, vt = np.interp(s_tail, s, u), np.interp(s_tail, s, v)
-        if np.hypot(uh - ut, vh - vt) < 1e-6:
+    for k in range(N_ARROWS):
+        head = s[-1] * (k + 0.5) / N_ARROWS
+        uh, vh = np.interp(head, s, u), np.interp(head, s, v)
+        ut, vt = np.interp(head - ARROW_STEP, s, u), np.interp(head - ARROW_STEP, s, v)
+        if not (0 <= uh <= 1 and 0 <= vh <= 1) or np.hypot(uh - ut, vh - vt) < 1e-6:
             continue
         ax.annotate(
             "",
             xy=(uh, vh),
             xytext=(ut, vt),
             xycoords="axes fraction",
-            textcoords="axes fraction",
-            arrowprops={
-                "arrowstyle": "-|>",
-                "color": color,
-                "lw": 1.2,
-                "mutation_scale": 14,
-                "shrinkA": 0,
-                "shrinkB": 0,
-            },
-            annotation_clip=False,
+            arrowprops={"arrowstyle": "-|>", "color": color, "lw": 1.2, "mutation_scale": 14},
         )
 
 
-def _start_marker(ax: Axes, x: np.ndarray, y: np.ndarray, color: str) -> None:
-    keep = _finite(x, y)
-    if keep.any():
-        i = int(np.argmax(keep))
-        ax.plot([x[i]], [y[i]], "o", ms=5, mfc="none", mec=color, mew=1.2)
+def _off_scale(ax: Axes, runs: Sequence[Run], column: str, top: float, scale: float) -> list:
+    """Mark, at the top edge, each run's peak above ``top``; one legend entry for them."""
+    peaks = []
+    for r in runs:
+        y = r.frame[column].to_numpy(float) * scale
+        if len(y) and np.nanmax(y) > top:
+            i = int(np.nanargmax(y))
+            ax.plot(
+                [r.t[i]],
+                [1.0],
+                "^",
+                color=r.color,
+                ms=6,
+                clip_on=False,
+                transform=ax.get_xaxis_transform(),
+            )
+            peaks.append(f"{y[i]:.3g}")
+    if not peaks:
+        return []
+    marker = Line2D([], [], ls="none", marker="^", color="0.3")
+    marker.set_label(
+        f"off scale: model start peak{'s' if len(peaks) > 1 else ''} {', '.join(peaks)} L/min"
+    )
+    return [marker]
 
 
-def _legend(ax: Axes, **kwargs: Any) -> None:
-    handles, labels = ax.get_legend_handles_labels()
-    extra_handles = kwargs.pop("extra_handles", ())
-    for h in extra_handles:
-        handles.append(h)
-        labels.append(h.get_label())
-    if handles:
-        ax.legend(
-            handles, labels, fontsize=LEGEND_FONTSIZE, framealpha=0.85, **{"loc": "best", **kwargs}
+# ---- the panels ------------------------------------------------------------------------------
+def phase_panel(ax: Axes, d: PanelData) -> Axes:
+    """Pressure [kPa gauge] against source flow [L/min], with the source load line."""
+    curves = []
+    for r in d.runs:
+        x, y = r.frame["f_source"].to_numpy(float) * _LPM, _gauge_kPa(d, r.frame["P_sensor"])
+        ax.plot(x, y, **_style(r))
+        curves.append((x, y, r.color, 1))
+    if d.data is not None:
+        x, y = d.data["flow_Lmin"].to_numpy(), d.data["P_kPa"].to_numpy()
+        ax.plot(x, y, **_data_style(d))
+        curves.append((x, y, DATA_COLOR, 5))
+    if d.flow_limits is not None:
+        ax.set_xlim(*d.flow_limits)
+    ax.set_ylim(*ax.get_ylim())
+    handles = []
+    if d.load_line is not None:
+        Ps_gauge, Rs = d.load_line
+        fx = np.linspace(*ax.get_xlim(), 50)
+        (ll,) = ax.plot(
+            fx,
+            (Ps_gauge - Rs * fx * M3_S_PER_LPM) * _KPA,
+            color=LOAD_LINE_COLOR,
+            ls="--",
+            lw=1.1,
+            zorder=1.8,
+            label=f"source load line: Psource − Patm = {Ps_gauge * _KPA:.1f} "
+            f"kPa, Rsource = {eng(Rs, 'Pa·s/m³')}",
         )
+        handles.append(ll)
+    for x, y, color, smooth in curves:
+        first = np.flatnonzero(np.isfinite(x) & np.isfinite(y))
+        if first.size:
+            ax.plot(x[first[:1]], y[first[:1]], "o", ms=5, mfc="none", mec=color, mew=1.2)
+        _direction_arrows(ax, x, y, color, smooth)
+    handles.append(Line2D([], [], ls="none", marker="o", mfc="none", mec="0.3", label="start"))
+    handles.append(
+        Line2D(
+            [],
+            [],
+            ls="none",
+            marker=r"$\rightarrow$",
+            color="0.3",
+            ms=10,
+            label="direction of time",
+        )
+    )
+    if d.flow_limits is not None and any(
+        np.nanmax(c[0]) > d.flow_limits[1] for c in curves if len(c[0])
+    ):
+        handles.append(_note("model start transient off scale"))
+    ax.set_xlabel("source flow [L/min]")
+    ax.set_ylabel("pressure [kPa gauge]")
+    legend_above(ax, handles, ncols=2)
+    return finish_axes(ax)
 
 
-def _fmt_resistance(r: float) -> str:
-    """``1.3e8`` → ``1.30×10⁸`` (for legends)."""
-    if r == 0 or not np.isfinite(r):
-        return f"{r:g}"
-    exponent = int(np.floor(np.log10(abs(r))))
-    mantissa = r / 10.0**exponent
-    sup = str(exponent).translate(str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹"))
-    return f"{mantissa:.2f}×10{sup}"
+def flow_panel(ax: Axes, d: PanelData) -> Axes:
+    """Source flow [L/min] against time; data ÷ the flow gain; the initial spike off scale."""
+    for r in d.runs:
+        ax.plot(r.t, r.frame["f_source"].to_numpy(float) * _LPM, **_style(r))
+    if d.data is not None:
+        ax.plot(d.data["t"], d.data["flow_Lmin"], **_data_style(d))
+    handles = []
+    if d.flow_limits is not None:
+        ax.set_ylim(*d.flow_limits)
+        handles = _off_scale(ax, d.runs, "f_source", d.flow_limits[1], _LPM)
+    if d.data is not None:
+        handles.insert(0, _note(f"data: logged ÷ flow gain {d.nuisance['flow_gain']:.3g}"))
+    ax.set_ylabel("source flow [L/min]")
+    legend_above(ax, handles, ncols=1)
+    return finish_axes(ax)
+
+
+def pressure_panel(ax: Axes, d: PanelData) -> Axes:
+    """Sensed pressure [kPa gauge], the unsensed compartment and the switching thresholds.
+
+    The range is the pressures'; a threshold entirely outside it is named, not drawn to scale.
+    """
+    for r in d.runs:
+        ax.plot(r.t, _gauge_kPa(d, r.frame["P_sensor"]), **_style(r))
+    if d.data is not None:
+        ax.plot(d.data["t"], d.data["P_kPa"], **_data_style(d))
+    handles, main = [], d.main
+    if main is not None and len(main.t):
+        sensed = main.frame["P_sensor"].to_numpy(float)
+        for col in ("P_C1", "P_C2"):
+            other = main.frame[col].to_numpy(float)
+            if np.any(other > 0) and resolved(other - sensed, PRESSURE_RESOLUTION_PA):
+                handles += ax.plot(
+                    main.t,
+                    _gauge_kPa(d, main.frame[col]),
+                    lw=0.8,
+                    color=OTHER_COMPARTMENT_COLOR,
+                    label=f"{col}, {d.compartments[col[2:]]} (not sensed)",
+                )
+        lo, hi = ax.get_ylim()
+        ax.set_ylim(lo, hi)
+        for col, style, label in (
+            ("P_breakaway", BREAKAWAY_STYLE, "P_breakaway: starts growing above"),
+            ("P_stuck", STUCK_STYLE, "P_stuck: stops below"),
+        ):
+            y = _gauge_kPa(d, main.frame[col])
+            if np.all((y < lo) | (y > hi)):
+                label += f" ({_signed(float(np.median(y)), 1)} kPa, off scale)"
+            handles += ax.plot(main.t, y, **style, label=label)
+    if d.data is not None and d.nuisance["P_offset"] != 0.0:
+        offset = _signed(d.nuisance["P_offset"] * _KPA, 2)
+        handles.append(_note(f"data: logged − P_offset ({offset} kPa)"))
+    ax.set_ylabel("pressure [kPa gauge]")
+    legend_above(ax, handles, ncols=3)
+    return finish_axes(ax)
+
+
+def length_panel(ax: Axes, d: PanelData) -> Axes:
+    """Everted length [mm]; the crumple length where it is resolved (> 0.1 mm)."""
+    for r in d.runs:
+        ax.plot(r.t, r.frame["L"].to_numpy(float) * _MM, **_style(r))
+    if d.data is not None:
+        ax.plot(d.data["t"], d.data["L_mm"], **_data_style(d))
+    handles, main = [], d.main
+    if main is not None and len(main.t):
+        lc = main.frame["Lc"].to_numpy(float)
+        kw = {"color": "0.35", "lw": 0.9, "ls": "-."}
+        if not resolved(lc, LENGTH_RESOLUTION_M):
+            handles.append(_note("crumple L_c < 0.1 mm throughout"))
+        elif np.nanmax(lc) < CRUMPLE_TWIN_FRACTION * np.nanmax(np.abs(ax.get_ylim())) / _MM:
+            twin = ax.twinx()
+            (h,) = twin.plot(main.t, lc * _MM, **kw, label="crumple L_c (right axis)")
+            twin.set_ylabel("crumple length L_c [mm]", fontsize=8)
+            twin.set_ylim(bottom=0.0)
+            twin.tick_params(labelsize=8)
+            handles.append(h)
+        else:
+            handles += ax.plot(main.t, lc * _MM, **kw, label="crumple L_c")
+    if d.data is not None and d.nuisance["L_offset"] != 0.0:
+        offset = _signed(d.nuisance["L_offset"] * _MM, 1)
+        handles.insert(0, _note(f"data: reel length − L_offset ({offset} mm)"))
+    ax.set_ylabel("everted length [mm]")
+    legend_above(ax, handles, ncols=2)
+    return finish_axes(ax)
+
+
+def volume_panel(ax: Axes, d: PanelData) -> Axes:
+    """The main run's volumes [L] over its mode, drawn as shaded bands."""
+    main = d.main
+    if main is None or not len(main.t):
+        ax.text(0.5, 0.5, "no simulation", transform=ax.transAxes, ha="center", color="0.5")
+        ax.set_ylabel("volume [L]")
+        return finish_axes(ax)
+    mode = main.frame["mode"].to_numpy(dtype=int)
+    starts = np.flatnonzero(np.r_[True, np.diff(mode) != 0])
+    ends = np.r_[starts[1:], len(mode) - 1]
+    for i, j in zip(starts, ends, strict=True):
+        ax.axvspan(main.t[i], main.t[j], color=MODE_COLORS[mode[i]], alpha=0.18, lw=0, zorder=0)
+    handles = [
+        Patch(color=MODE_COLORS[m], alpha=0.35, label=f"mode {MODE_LABELS[m]}")
+        for m in sorted(set(mode))
+    ]
+    names = {"V_et": "everted tube", "V_C2": d.compartments["C2"], "V_C1": d.compartments["C1"]}
+    two = resolved(main.frame["V_C2"].to_numpy(float) - main.frame["V_et"].to_numpy(float), 0.0)
+    for col, ls in (("V_et", "-"), ("V_C2", "--"), ("V_C1", "-.")):
+        if col == "V_C2" and not two:
+            continue
+        handles += ax.plot(
+            main.t,
+            main.frame[col].to_numpy(float) * _LITRE,
+            color=main.color,
+            ls=ls,
+            lw=1.3,
+            label=f"{col} ({names[col]})",
+        )
+    ax.set_ylim(0.0, ax.get_ylim()[1] * 1.05)
+    ax.set_ylabel("volume [L]")
+    legend_above(ax, handles, ncols=3)
+    return finish_axes(ax)
+
+
+def velocity_panel(ax: Axes, d: PanelData) -> Axes:
+    """Growth speed [mm/s]: the model's L̇, the reel encoder's."""
+    for r in d.runs:
+        ax.plot(r.t, r.frame["L_dot"].to_numpy(float) * _MM, **_style(r))
+    if d.data is not None:
+        ax.plot(d.data["t"], d.data["L_dot_mm_s"], **_data_style(d))
+    ax.set_ylabel("growth speed [mm/s]")
+    return finish_axes(ax)
+
+
+def residual_panel(ax: Axes, d: PanelData, signal: str) -> Axes:
+    """Data − model of one signal (``pressure`` kPa, ``flow`` L/min ÷ gain, ``length`` mm)."""
+    series = []
+    for r in d.runs:
+        res = d.residuals.get(r.label)
+        if res is not None and len(res):
+            ax.plot(
+                res["t"],
+                res[signal],
+                color=r.color,
+                lw=0.9 if r.main else 0.7,
+                ls=_style(r)["ls"],
+                label=f"{r.label}: data − model",
+            )
+            series.append(np.abs(res[signal].to_numpy()))
+    ax.axhline(0.0, color="0.3", lw=0.7)
+    big = [float(np.nanquantile(a, 0.98)) for a in series if np.isfinite(a).any()]
+    if big and max(big) > 0:
+        ax.set_ylim(-1.2 * max(big), 1.2 * max(big))
+    ax.set_ylabel(f"data − model\n[{RESIDUAL_SIGNALS[signal]}]", fontsize=8)
+    return finish_axes(ax)
 
 
 # ---- the figure ------------------------------------------------------------------------------
+def _layout(fig: Figure, residuals: bool) -> tuple[np.ndarray, dict[str, Axes]]:
+    """The 3 × 2 panels and, beneath flow, pressure and length, a residual strip each."""
+    grid = fig.add_gridspec(3, 2)
+    axes = np.empty((3, 2), dtype=object)
+    strips: dict[str, Axes] = {}
+    cells = {(0, 1): "flow", (1, 0): "pressure", (1, 1): "length"}
+    for (i, j), _ in np.ndenumerate(axes):
+        if residuals and (i, j) in cells:
+            sub = grid[i, j].subgridspec(2, 1, height_ratios=(3, 1), hspace=0.0)
+            axes[i, j] = fig.add_subplot(sub[0])
+            strips[cells[(i, j)]] = fig.add_subplot(sub[1])
+        else:
+            axes[i, j] = fig.add_subplot(grid[i, j])
+    return axes, strips
+
+
+def _time_axes(axes: np.ndarray, strips: dict[str, Axes], d: PanelData) -> None:
+    """One shared time axis, ``t [s]``, labelled beneath each column's lowest panel."""
+    time_axes = [axes[0, 1], axes[1, 0], axes[1, 1], axes[2, 0], axes[2, 1], *strips.values()]
+    for ax in time_axes:
+        if ax is not axes[0, 1]:
+            ax.sharex(axes[0, 1])
+        ax.set_xlim(*d.t_limits)
+        ax.set_xlabel("t [s]")
+    for signal, cell in (("flow", axes[0, 1]), ("pressure", axes[1, 0]), ("length", axes[1, 1])):
+        if signal in strips:
+            cell.tick_params(labelbottom=False)
+            cell.set_xlabel("")
+
+
+def _title_and_legend(fig: Figure, axes: np.ndarray, d: PanelData, title, trial, params) -> None:
+    """The short title (trial · set · RMSE unless given) and one legend of the trajectories."""
+    parts = (getattr(trial, "id", None), getattr(params, "name", None))
+    fit_text = d.rmse_text(d.main.label) if d.main is not None else None
+    default = " · ".join(x for x in (*parts, fit_text) if x)
+    if title or default:
+        fig.suptitle(title or default, fontsize=12)
+    order = [d.data_label, *(r.label for r in d.runs)]
+    lines = {h.get_label(): h for h in axes[1, 0].get_lines()}
+    handles = [lines[name] for name in order if name in lines]
+    fig.legend(
+        handles=handles,
+        loc="outside lower center",
+        ncols=max(1, len(handles)),
+        fontsize=9,
+        frameon=False,
+    )
+
+
 def six_panel(
     sim: pd.DataFrame | None,
     trial: Any = None,
@@ -280,367 +657,43 @@ def six_panel(
     sim_label: str = "exact simulation",
     extra_sims: Sequence[tuple[str, pd.DataFrame]] = (),
 ) -> tuple[Figure, np.ndarray]:
-    """The seed's six panels: a trial's data overlaid on a simulated trajectory.
+    """The seed's six panels: a trial's data overlaid on simulated trajectories.
 
     Args:
         sim: trajectory of :func:`etid.simulate.simulate` (columns
             ``etid.constants.TRAJECTORY_COLUMNS``, SI, pressures absolute), or None (data only).
-        trial: an :class:`etid.trials.Trial` (or any object with ``id``, ``data`` — the tidy
+        trial: an :class:`etid.data.Trial` (or any object with ``id``, ``data`` — the tidy
             trial table — and ``info.campaign``), or None (simulation only).
         params: the parameter set the simulation ran with; gives ``Patm`` (registry default
             when absent) and the load line's ``Psource`` and ``Rsource`` (no load line without
-            them). A :class:`~etid.parameter_sets.ParameterSet` also names the set in the title
-            and the compartments in the legends.
+            them); a :class:`~etid.parameter_sets.ParameterSet` also names the compartments.
         nuisance: nuisance parameters (``flow_gain``, ``P_offset``, ``L_offset``, ``t_start``;
             missing ones take the registry defaults). None: the author's conventions for the
-            trial's campaign (:func:`etid.sensors.author_nuisance`, e.g. flow gain 0.1 for
-            May 2024), or the registry defaults without a trial.
-        title: extra text for the figure title (e.g. RMSE values), after the trial id and the
-            parameter set's name.
-        t_max: last data time [s] shown on the time axes and in the phase plot (None: all).
+            trial's campaign (:func:`etid.model.sensors.author_nuisance`).
+        title: the figure's title (default: the trial's id, the set's name and the main run's
+            RMSE against the data as drawn).
+        t_max: last data time [s] shown (None: everything).
         sim_label: legend label of ``sim``.
-        extra_sims: further ``(label, trajectory)`` pairs (e.g. the hand-tuned reference),
-            drawn in other colours on every panel.
+        extra_sims: further ``(label, trajectory)`` pairs (e.g. the hand-tuned set), drawn
+            dashed in other colours on every panel but the volumes.
 
     Returns:
-        ``(figure, axes)`` with ``axes`` a 3 × 2 array of the main axes (twin axes — crumple
-        length, mode — are in ``figure.axes`` only).
-
-    The inputs are never modified.
+        ``(figure, axes)``: ``axes`` is the 3 × 2 array of the six panels; the residual strips
+        and the crumple twin axis are in ``figure.axes`` too. The inputs are never modified.
     """
-    if sim is None and trial is None and not extra_sims:
-        raise EtidError("six_panel: nothing to plot (expected a trajectory, a trial or both)")
-    P_atm = _patm(params)
-    campaign = getattr(getattr(trial, "info", None), "campaign", None)
-    if nuisance is None and trial is not None and campaign is not None:
-        nu = author_nuisance(str(campaign), P_atm)
-    else:
-        nu = nuisance_values(nuisance)
-    t0 = nu["t_start"]
-    split = _split(params)
-    cnames = _compartment_names(split)
-
-    sims: list[tuple[str, pd.DataFrame, str, bool]] = []  # label, frame, colour, is_main
-    if sim is not None:
-        _check_sim(sim, sim_label)
-        sims.append((sim_label, sim, SIM_COLOR, True))
-    for k, (label, extra) in enumerate(extra_sims):
-        _check_sim(extra, label)
-        sims.append((label, extra, EXTRA_COLORS[k % len(EXTRA_COLORS)], False))
-
-    # sim rows in data time, cropped to t_max
-    cropped: list[tuple[str, pd.DataFrame, np.ndarray, str, bool]] = []
-    for label, frame, color, main in sims:
-        df, ts = _crop(frame, _sim_time(frame, t0), t_max)
-        cropped.append((label, df, ts, color, main))
-
-    data = None
-    if trial is not None:
-        raw = trial.data
-        missing = [c for c in (T, P_GAUGE, FLOW, L_REEL) if c not in raw.columns]
-        if missing:
-            raise EtidError(
-                f"six_panel: trial {trial.id!r} lacks columns {missing} (expected the tidy "
-                "trial columns of etid.trials)"
-            )
-        td = raw[T].to_numpy(dtype=float)
-        model = data_in_model_units(raw, nu, P_atm)
-        velocity = (
-            raw[L_DOT_REEL].to_numpy(dtype=float)
-            if L_DOT_REEL in raw.columns
-            else np.full(len(raw), np.nan)
-        )
-        data = pd.DataFrame(
-            {
-                "t": td,
-                "P_gauge": model["P_sensor"].to_numpy() - P_atm,
-                "f_source": model["f_source"].to_numpy(),
-                "L": model["L"].to_numpy(),
-                "L_dot": velocity,
-            }
-        )
-        if t_max is not None:
-            data = data.loc[td <= t_max].reset_index(drop=True)
-
+    d = prepare(
+        sim, trial, params, nuisance, t_max=t_max, sim_label=sim_label, extra_sims=extra_sims
+    )
     fig = Figure(figsize=FIGSIZE, layout="constrained")
-    axes = fig.subplots(3, 2)
-    ax_pf, ax_f = axes[0, 0], axes[0, 1]
-    ax_p, ax_l = axes[1, 0], axes[1, 1]
-    ax_v, ax_u = axes[2, 0], axes[2, 1]
-    time_axes = (ax_f, ax_p, ax_l, ax_v, ax_u)
-    for ax in time_axes[1:]:
-        ax.sharex(ax_f)
-
-    data_kw = {"color": DATA_COLOR, "lw": 0.9, "alpha": 0.8, "label": "data"}
-    data_label = f"data ({trial.id})" if trial is not None else "data"
-    data_kw["label"] = data_label
-
-    def sim_kw(label: str, color: str, main: bool) -> dict[str, Any]:
-        return {
-            "color": color,
-            "lw": 1.4 if main else 1.1,
-            "label": label,
-            "alpha": 1.0 if main else 0.9,
-            "ls": "-" if main else (0, (5, 1.5)),
-        }
-
-    # ---- [0,0] pressure–flow phase plot
-    curves: list[tuple[np.ndarray, np.ndarray, str, int]] = []
-    for label, df, _ts, color, main in cropped:
-        x = df["f_source"].to_numpy(dtype=float) / M3_S_PER_LPM
-        y = (df["P_sensor"].to_numpy(dtype=float) - P_atm) * _KPA
-        ax_pf.plot(x, y, **sim_kw(label, color, main))
-        curves.append((x, y, color, 1))
-    if data is not None:
-        x = data["f_source"].to_numpy() / M3_S_PER_LPM
-        y = data["P_gauge"].to_numpy() * _KPA
-        ax_pf.plot(x, y, **data_kw)
-        curves.append((x, y, DATA_COLOR, 5))
-    ax_pf.autoscale_view()
-    xlo, xhi = ax_pf.get_xlim()
-    ax_pf.set_xlim(min(0.0, xlo), xhi)
-    ax_pf.set_ylim(*ax_pf.get_ylim())
-    Ps, Rs = _param(params, "Psource"), _param(params, "Rsource")
-    if Ps is not None and Rs is not None:
-        fx = np.linspace(*ax_pf.get_xlim(), 50)
-        fy = ((Ps - P_atm) - Rs * fx * M3_S_PER_LPM) * _KPA
-        ax_pf.plot(
-            fx,
-            fy,
-            color=LOAD_LINE_COLOR,
-            ls="--",
-            lw=1.1,
-            zorder=1.8,
-            label=f"source load line (Psource = {Ps * _KPA:.1f} kPa abs, "
-            f"Rsource = {_fmt_resistance(Rs)} Pa·s/m³)",
-        )
-    for x, y, color, width in curves:
-        _start_marker(ax_pf, x, y, color)
-        _direction_arrows(ax_pf, x, y, color, smooth=width)
-    ax_pf.set_xlabel("source flow [L/min]")
-    ax_pf.set_ylabel("pressure [kPa gauge]")
-    ax_pf.set_title("pressure–flow phase plot (○ start, arrows: direction of time)", fontsize=9)
-    _legend(ax_pf)
-
-    # ---- [0,1] flow vs time
-    for label, df, ts, color, main in cropped:
-        ax_f.plot(
-            ts, df["f_source"].to_numpy(dtype=float) / M3_S_PER_LPM, **sim_kw(label, color, main)
-        )
-    if data is not None:
-        ax_f.plot(data["t"], data["f_source"] / M3_S_PER_LPM, **data_kw)
-    gain = nu["flow_gain"]
-    flow_ylabel = "source flow [L/min]"
-    if data is not None:
-        flow_ylabel += f"\n(data ÷ flow gain g = {gain:.3g})"
-    ax_f.set_ylabel(flow_ylabel)
-    ax_f.set_title("source flow", fontsize=9)
-    _legend(ax_f, loc="upper right")
-
-    # ---- [1,0] pressure vs time
-    reference_thresholds: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-    for label, df, ts, color, main in cropped:
-        ax_p.plot(
-            ts, (df["P_sensor"].to_numpy(dtype=float) - P_atm) * _KPA, **sim_kw(label, color, main)
-        )
-        other = _two_compartment(df) if len(df) else None
-        if other is not None and main:
-            ax_p.plot(
-                ts,
-                (df[other].to_numpy(dtype=float) - P_atm) * _KPA,
-                color=OTHER_COMPARTMENT_COLOR,
-                lw=0.7,
-                alpha=0.9,
-                label=f"{other} ({cnames[other[2:]]})",
-            )
-        pba = (df["P_breakaway"].to_numpy(dtype=float) - P_atm) * _KPA
-        pst = (df["P_stuck"].to_numpy(dtype=float) - P_atm) * _KPA
-        if reference_thresholds is None:
-            # the first trajectory's thresholds (the main simulation's when there is one)
-            suffix = "" if main else f" ({label})"
-            ax_p.plot(ts, pba, color=BREAKAWAY_COLOR, ls="--", lw=1.1, label=f"P_breakaway{suffix}")
-            ax_p.plot(ts, pst, color=STUCK_COLOR, ls="--", lw=1.1, label=f"P_stuck{suffix}")
-            reference_thresholds = (ts, pba, pst)
-        else:
-            # an extra trajectory's thresholds, only where they differ from the first ones
-            rt, rba, rst = reference_thresholds
-            same = (
-                len(ts) == len(rt)
-                and np.allclose(ts, rt)
-                and np.allclose(pba, rba, atol=1e-3)
-                and np.allclose(pst, rst, atol=1e-3)
-            )
-            if not same:
-                ax_p.plot(ts, pba, color=color, ls=":", lw=1.0, label=f"thresholds ({label})")
-                ax_p.plot(ts, pst, color=color, ls=":", lw=1.0)
-    if data is not None:
-        ax_p.plot(data["t"], data["P_gauge"] * _KPA, **data_kw)
-    p_ylabel = "pressure [kPa gauge]"
-    if data is not None and nu["P_offset"] != 0.0:
-        p_ylabel += f"\n(data − P_offset = {nu['P_offset']:.0f} Pa)"
-    ax_p.set_ylabel(p_ylabel)
-    ax_p.set_title("sensed pressure and switching thresholds", fontsize=9)
-    _legend(ax_p, loc="lower right", ncols=2)
-
-    # ---- [1,1] length and crumple vs time
-    for label, df, ts, color, main in cropped:
-        ax_l.plot(ts, df["L"].to_numpy(dtype=float) * _MM, **sim_kw(label, color, main))
-    if data is not None:
-        l_label = f"{data_label}, reel encoder"
-        if nu["L_offset"] != 0.0:
-            l_label += f" − L_offset ({nu['L_offset'] * _MM:.1f} mm)"
-        ax_l.plot(data["t"], data["L"] * _MM, **{**data_kw, "label": l_label})
-    crumple_handles = []
-    main_sims = [c for c in cropped if c[4]]
-    if main_sims:
-        label, df, ts, color, _ = main_sims[0]
-        lc = df["Lc"].to_numpy(dtype=float) * _MM
-        l_all = [
-            np.nanmax(np.abs(c[1]["L"].to_numpy(dtype=float))) * _MM for c in cropped if len(c[1])
-        ]
-        if data is not None and len(data):
-            l_all.append(float(np.nanmax(np.abs(data["L"].to_numpy()))) * _MM)
-        lmax = max(l_all) if l_all else 0.0
-        lc_max = float(np.nanmax(lc)) if len(lc) else 0.0
-        if lc_max > 0 and lc_max < CRUMPLE_TWIN_FRACTION * lmax:
-            ax_c = ax_l.twinx()
-            (h,) = ax_c.plot(
-                ts, lc, color="tab:gray", lw=0.9, ls=":", label="sim crumple L_c (right axis)"
-            )
-            ax_c.set_ylabel("crumple length L_c [mm]", fontsize=8)
-            ax_c.set_ylim(bottom=0.0)
-            crumple_handles.append(h)
-        else:
-            note = " (0 throughout)" if lc_max == 0 else ""
-            ax_l.plot(ts, lc, color="tab:gray", lw=0.9, ls=":", label=f"sim crumple L_c{note}")
-    ax_l.set_ylabel("length [mm]")
-    ax_l.set_title("everted length and crumple", fontsize=9)
-    _legend(ax_l, loc="upper left", extra_handles=crumple_handles)
-
-    # ---- [2,0] volumes and mode: line style = quantity, colour = trajectory
-    mode_drawn = False
-    two_comp = False
-    ax_m = ax_v.twinx()
-    for _label, df, ts, color, main in cropped:
-        lw = 1.4 if main else 1.0
-        ax_v.plot(ts, df["V_et"].to_numpy(dtype=float) * _LITRE, color=color, lw=lw)
-        if _two_compartment(df) is not None:
-            two_comp = True
-            ax_v.plot(ts, df["V_C2"].to_numpy(dtype=float) * _LITRE, color=color, lw=lw, ls="--")
-        ax_v.plot(ts, df["V_C1"].to_numpy(dtype=float) * _LITRE, color=color, lw=lw, ls="-.")
-        ax_m.step(
-            ts,
-            df["mode"].to_numpy(dtype=float),
-            where="post",
-            color=MODE_COLOR if main else color,
-            lw=0.9 if main else 0.8,
-            alpha=0.8 if main else 0.7,
-            ls="-" if main else ":",
-        )
-        mode_drawn = True
-    style_handles = [Line2D([], [], color="0.3", lw=1.4, label="V_et (everted tube)")]
-    if two_comp:
-        style_handles += [
-            Line2D([], [], color="0.3", lw=1.4, ls="--", label=f"V_C2 ({cnames['C2']})"),
-            Line2D([], [], color="0.3", lw=1.4, ls="-.", label=f"V_C1 ({cnames['C1']})"),
-        ]
-    else:
-        style_handles.append(Line2D([], [], color="0.3", lw=1.4, ls="-.", label="V_C1 (housing)"))
-    if mode_drawn:
-        style_handles.append(
-            Line2D(
-                [], [], color=MODE_COLOR, lw=0.9, drawstyle="steps-post", label="mode (right axis)"
-            )
-        )
-    if len(cropped) > 1:
-        style_handles += [Line2D([], [], color=c[3], lw=3, label=c[0]) for c in cropped]
-    ax_v.set_ylabel("volume [L]")
-    v_top = ax_v.get_ylim()[1] if mode_drawn else 1.0
-    ax_v.set_ylim(0.0, 1.4 * v_top)  # headroom for the legend
-    ax_v.set_title("volumes (left axis) and mode (right axis, red steps)", fontsize=9)
-    ax_m.set_ylim(-0.4, 4.6)
-    ax_m.set_yticks(list(MODE_LABELS), [MODE_LABELS[k] for k in MODE_LABELS], fontsize=7)
-    ax_m.set_ylabel("mode")
-    if not mode_drawn:
-        ax_m.text(
-            0.5,
-            0.5,
-            "no simulation",
-            transform=ax_m.transAxes,
-            ha="center",
-            va="center",
-            color="0.5",
-        )
-    if mode_drawn:
-        ax_m.legend(
-            handles=style_handles,
-            fontsize=LEGEND_FONTSIZE,
-            framealpha=0.85,
-            loc="upper center",
-            ncols=2,
-        )
-
-    # ---- [2,1] velocity
-    for label, df, ts, color, main in cropped:
-        ax_u.plot(ts, df["L_dot"].to_numpy(dtype=float) * _MM, **sim_kw(label, color, main))
-    if data is not None:
-        ax_u.plot(
-            data["t"], data["L_dot"] * _MM, **{**data_kw, "label": f"{data_label}, reel encoder"}
-        )
-    ax_u.set_ylabel("growth velocity [mm/s]")
-    ax_u.set_title("growth velocity", fontsize=9)
-    _legend(ax_u, loc="upper right")
-
-    t_label = "time [s]" if t0 == 0 else f"data time [s] (model t + {t0:.3g} s)"
-    for ax in time_axes:
-        ax.set_xlabel(t_label)
-    for ax in axes.flat:
-        ax.grid(True, lw=0.4, alpha=0.5)
-        ax.tick_params(labelsize=8)
-    if t_max is not None:
-        lo = min(
-            [float(c[2][0]) for c in cropped if len(c[2])]
-            + ([float(data["t"].iloc[0])] if data is not None and len(data) else []),
-            default=0.0,
-        )
-        ax_f.set_xlim(min(lo, 0.0), t_max)
-
-    parts = []
-    if trial is not None:
-        parts.append(f"{trial.id}" + (f" ({campaign})" if campaign else ""))
-    name = _set_name(params)
-    if name:
-        parts.append(f"parameter set {name}")
-    if title:
-        parts.append(title)
-    if parts:
-        fig.suptitle(" · ".join(parts), fontsize=11)
+    axes, strips = _layout(fig, residuals=bool(d.residuals))
+    phase_panel(axes[0, 0], d)
+    flow_panel(axes[0, 1], d)
+    pressure_panel(axes[1, 0], d)
+    length_panel(axes[1, 1], d)
+    volume_panel(axes[2, 0], d)
+    velocity_panel(axes[2, 1], d)
+    for signal, ax in strips.items():
+        residual_panel(ax, d, signal)
+    _time_axes(axes, strips, d)
+    _title_and_legend(fig, axes, d, title, trial, params)
     return fig, axes
-
-
-def save_figure(
-    fig: Figure,
-    path_stem: str | Path,
-    formats: Sequence[str] = ("png", "svg"),
-    dpi: int = 120,
-    *,
-    close: bool = False,
-) -> list[Path]:
-    """Write ``fig`` as ``<path_stem>.<format>`` for each format, each file atomically
-    (rendered into memory, then :func:`etid.results.atomic_write_bytes`).
-
-    ``close=True`` releases the figure's artists afterwards (``fig.clear()``); otherwise the
-    figure is left as it was. Returns the paths written, in the order of ``formats``.
-    """
-    stem = Path(path_stem)
-    written = []
-    for fmt in formats:
-        fmt = fmt.lower().lstrip(".")
-        buf = io.BytesIO()
-        fig.savefig(buf, format=fmt, dpi=dpi)
-        path = stem.with_name(f"{stem.name}.{fmt}")
-        atomic_write_bytes(path, buf.getvalue())
-        written.append(path)
-    if close:
-        fig.clear()
-    return written
