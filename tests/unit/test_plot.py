@@ -237,11 +237,12 @@ def test_threshold_far_outside_is_named_not_scaled(baseline):
     assert lo > -5.0  # kPa: set by the pressures, not by the threshold at −32 kPa
     assert "P_stuck: stops below (−32.0 kPa, off scale)" in legend_texts(axes[1, 0])
     assert "P_breakaway: starts growing above" in legend_texts(axes[1, 0])
+    assert_legends_off_the_data(axes[1, 0].figure)
 
 
 def test_load_line_is_gauge_like_its_axis(figure):
     ps, _, _, _, axes = figure
-    ll = next(ln for ln in axes[0, 0].get_lines() if ln.get_label().startswith("source load"))
+    ll = next(ln for ln in axes[0, 0].get_lines() if ln.get_label().startswith("load line: "))
     gauge_kpa = (ps["Psource"] - ps["Patm"]) / 1e3
     assert f"Psource − Patm = {gauge_kpa:.1f} kPa" in ll.get_label()
     assert eng(ps["Rsource"], "Pa·s/m³") in ll.get_label()
@@ -261,8 +262,9 @@ def test_modes_are_shaded_bands(figure):
         assert f"mode {MODE_LABELS[int(m)]}" in legend_texts(axes[2, 0])
 
 
-def test_legends_are_off_the_data(figure):
-    *_, fig, _ = figure
+def assert_legends_off_the_data(fig: Figure) -> None:
+    """Every axes legend sits above its axes, inside the figure, no wider than the axes."""
+    fig.draw_without_rendering()
     for ax in fig.axes:
         leg = ax.get_legend()
         if leg is None:
@@ -270,6 +272,12 @@ def test_legends_are_off_the_data(figure):
         box, frame = leg.get_window_extent(), ax.get_window_extent()
         assert box.y0 >= frame.y1 - 1.0, ax.get_ylabel()  # above the axes, not on it
         assert box.x1 <= fig.bbox.x1 + 1.0  # inside the figure
+        assert box.width <= frame.width + 1.0, ax.get_ylabel()  # never squeezes its axes
+
+
+def test_legends_are_off_the_data(figure):
+    *_, fig, _ = figure
+    assert_legends_off_the_data(fig)
     assert fig.legends and {"data (fake_t1)", SIM_LABEL} <= {
         t.get_text() for t in fig.legends[0].get_texts()
     }
@@ -343,7 +351,7 @@ def test_sim_only_data_only_and_nothing(baseline):
     assert not [a for a in fig.axes if a.get_ylabel().startswith("data − model")]
     fig, axes = six_panel(None, fake_trial(sim, ps["Patm"]), ps, NUISANCE)
     assert "data (fake_t1)" in labels_of(axes[1, 0]) and SIM_LABEL not in labels_of(axes[1, 0])
-    assert any(lbl.startswith("source load line") for lbl in labels_of(axes[0, 0]))
+    assert any(lbl.startswith("load line: ") for lbl in labels_of(axes[0, 0]))
     with pytest.raises(EtidError, match="nothing to plot"):
         six_panel(None, None)
 
@@ -433,6 +441,7 @@ def test_fit_figure(data_dir: Path, tmp_path: Path):
     assert "crumple L_c < 0.1 mm throughout" in legend_texts(length_ax)  # its 1e-14 crumple
     assert not [a for a in axes if "crumple" in a.get_ylabel()]
     assert length_ax.get_xlim()[1] == pytest.approx(res.window_s[1])
+    assert_legends_off_the_data(fig)
     (png,) = fit_figure(res, trial, tmp_path / "fit", data_dir)
     assert png.stat().st_size > 50_000
 
@@ -459,23 +468,19 @@ def test_fit_figure_to_the_end_of_the_recording(data_dir: Path):
     assert np.max(sim.get_xdata()) >= trial.t_end_s - 0.01  # the simulation covers it all
     marks = [ln for ln in pressure.get_lines() if list(ln.get_xdata()) == [res.window_s[1]] * 2]
     assert len(marks) == 1  # the end of the fit window
+    assert_legends_off_the_data(fig)
 
 
 @pytest.mark.data
 def test_fills_figure(data_dir: Path, tmp_path: Path):
-    from matplotlib.figure import Figure as Fig
-
     from etid.analysis.fills import fit_fill
-    from etid.report.figures.fills import fill_flow_panel, fill_plane_panel, fill_pressure_panel
+    from etid.report.figures.fills import fills_panels
     from etid.trials import load_trial
 
     trial = load_trial("jul23_fill_lo", data_dir)
     ff = fit_fill(trial)
-    fig = Fig(layout="constrained")
-    a, b, c = fig.subplots(3, 1)
-    fill_pressure_panel(a, ff, trial, 2.5)
-    fill_flow_panel(b, ff, trial, 2.5)
-    fill_plane_panel(c, ff, trial)
+    fig = fills_panels([ff], data_dir=data_dir)
+    a, b, c = (ax for ax in fig.axes if ax.get_legend() is not None)
     assert (a.get_xlabel(), a.get_ylabel()) == ("t [s]", "pressure [kPa gauge]")
     assert (b.get_xlabel(), b.get_ylabel()) == ("t [s]", "logged flow [L/min]")
     assert c.get_xlabel() == "logged flow f [L/min]" and c.get_xlim() == (0.0, 21.0)
@@ -484,14 +489,13 @@ def test_fills_figure(data_dir: Path, tmp_path: Path):
     assert f"Rsource = {eng(ff.values['Rsource'], 'Pa·s/m³')}" in texts  # not "Rs 8.73e+06"
     assert f"leak G = {eng(ff.values['G_leak'], 'm³/(s·Pa)')}" in texts
     assert not any("e+0" in t or "e-0" in t for t in texts)
-    fig.draw_without_rendering()
-    for ax in (a, b, c):
-        assert ax.get_legend().get_window_extent().y0 >= ax.get_window_extent().y1 - 1.0
+    assert_legends_off_the_data(fig)
+    assert fig.subfigs[0].get_suptitle() == "jul23_fill_lo · supply 0.777 psi gauge"
 
 
 @pytest.mark.data
 def test_gain_figure(data_dir: Path, tmp_path: Path):
-    from etid.report.figures.gain import cumulative_panel, gain_figure
+    from etid.report.figures.gain import cumulative_panel, gain_figure, gain_panels
 
     table = pd.DataFrame(
         {
@@ -505,6 +509,17 @@ def test_gain_figure(data_dir: Path, tmp_path: Path):
             "leak_G": [5e-10, 5e-10, 1.3e-9],
         }
     )
+    fig = gain_panels(table, data_dir=data_dir)
+    assert_legends_off_the_data(fig)
+    may = next(
+        ax
+        for ax in fig.axes
+        if ax.get_legend() and "author's 0.1 (the ×10 hack)" in legend_texts(ax)
+    )
+    assert may.get_ylabel() == "g = logged / true source flow"
+    assert [t.get_text() for t in may.get_xticklabels()] == ["tube1_t1", "tube1_t4"]
+    titles = [sf.get_suptitle() for sf in fig.subfigs]
+    assert "May 2024: flow-sensor gain (rig leak G = 500×10⁻¹² m³/(s·Pa))" in titles
     (png,) = gain_figure(table, tmp_path / "gain", data_dir=data_dir)
     assert png.stat().st_size > 50_000
     fig = Figure(layout="constrained")

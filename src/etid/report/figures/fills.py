@@ -132,21 +132,10 @@ def fill_plane_panel(ax: Axes, ff: FillFit, trial: Any) -> Axes:
     return finish_axes(ax)
 
 
-def fills_figure(
-    results: Sequence[FillFit] | None,
-    path_stem: str | Path,
-    *,
-    data_dir: str | Path | None = None,
-    t_max_s: float = 2.5,
-) -> list[Path]:
-    """PNG of the fills: data and fitted model, one column per fill.
-
-    Time axes end at ``t_max_s`` (the fill; the plateau continues). ``results``:
-    :class:`FillFit` objects (fitted when None). Returns the written path(s).
-    """
-    if results is None:
-        _, results = fit_fills(data_dir, return_fits=True)  # type: ignore[misc]
-    assert results is not None
+def fills_panels(
+    results: Sequence[FillFit], *, data_dir: str | Path | None = None, t_max_s: float = 2.5
+) -> Figure:
+    """The fills figure: one column per fill (pressure, flow, pressure–flow plane)."""
     fig = Figure(figsize=(5.6 * len(results), 13.0), layout="constrained")
     columns = fig.subfigures(1, len(results), squeeze=False)[0]
     for col, ff in zip(columns, results, strict=True):
@@ -162,4 +151,23 @@ def fills_figure(
         "and a first-order lag (exact simulator)",
         fontsize=12,
     )
+    return fig
+
+
+def fills_figure(
+    results: Sequence[FillFit] | None,
+    path_stem: str | Path,
+    *,
+    data_dir: str | Path | None = None,
+    t_max_s: float = 2.5,
+) -> list[Path]:
+    """PNG of :func:`fills_panels`: data and fitted model, one column per fill.
+
+    Time axes end at ``t_max_s`` (the fill; the plateau continues). ``results``:
+    :class:`FillFit` objects (fitted when None). Returns the written path(s).
+    """
+    if results is None:
+        _, results = fit_fills(data_dir, return_fits=True)  # type: ignore[misc]
+    assert results is not None
+    fig = fills_panels(results, data_dir=data_dir, t_max_s=t_max_s)
     return save_figure(fig, path_stem, formats=("png",), close=True)

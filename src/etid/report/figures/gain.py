@@ -98,15 +98,14 @@ def cumulative_panel(ax: Axes, table: pd.DataFrame, tid: str, data_dir=None) -> 
     return finish_axes(ax)
 
 
-def gain_figure(
+def gain_panels(
     table: pd.DataFrame,
-    path_stem: str | Path,
     *,
     example: str = "tube1_t4",
     control_example: str = "jul23_ev_t3",
     data_dir: str | Path | None = None,
-) -> list[Path]:
-    """PNG: per-trial gains with error bars (May, July) and two trials' cumulative flows.
+) -> Figure:
+    """Per-trial gains with error bars (May, July) and two trials' cumulative flows.
 
     Panels: (a) May gains with the author's 0.1 and the campaign mean ± sd; (b) the July
     control with 1 and K/101325 = 1.082; (c), (d) cumulative logged flow against g × the
@@ -126,4 +125,17 @@ def gain_figure(
     fig.suptitle(
         "Flow-sensor gain from the gas mass balance (pressure and reel length only)", fontsize=12
     )
+    return fig
+
+
+def gain_figure(
+    table: pd.DataFrame,
+    path_stem: str | Path,
+    *,
+    example: str = "tube1_t4",
+    control_example: str = "jul23_ev_t3",
+    data_dir: str | Path | None = None,
+) -> list[Path]:
+    """PNG of :func:`gain_panels`."""
+    fig = gain_panels(table, example=example, control_example=control_example, data_dir=data_dir)
     return save_figure(fig, path_stem, formats=("png",), close=True)

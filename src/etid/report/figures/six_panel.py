@@ -411,7 +411,7 @@ def phase_panel(ax: Axes, d: PanelData) -> Axes:
             ls="--",
             lw=1.1,
             zorder=1.8,
-            label=f"source load line: Psource − Patm = {Ps_gauge * _KPA:.1f} "
+            label=f"load line: Psource − Patm = {Ps_gauge * _KPA:.1f} "
             f"kPa, Rsource = {eng(Rs, 'Pa·s/m³')}",
         )
         handles.append(ll)
@@ -420,16 +420,15 @@ def phase_panel(ax: Axes, d: PanelData) -> Axes:
         if first.size:
             ax.plot(x[first[:1]], y[first[:1]], "o", ms=5, mfc="none", mec=color, mew=1.2)
         _direction_arrows(ax, x, y, color, smooth)
-    handles.append(Line2D([], [], ls="none", marker="o", mfc="none", mec="0.3", label="start"))
     handles.append(
         Line2D(
             [],
             [],
             ls="none",
-            marker=r"$\rightarrow$",
-            color="0.3",
-            ms=10,
-            label="direction of time",
+            marker="o",
+            mfc="none",
+            mec="0.3",
+            label="start; arrows: direction of time",
         )
     )
     if d.flow_limits is not None and any(
@@ -438,7 +437,7 @@ def phase_panel(ax: Axes, d: PanelData) -> Axes:
         handles.append(_note("model start transient off scale"))
     ax.set_xlabel("source flow [L/min]")
     ax.set_ylabel("pressure [kPa gauge]")
-    legend_above(ax, handles, ncols=2)
+    legend_above(ax, handles, ncols=1)
     return finish_axes(ax)
 
 
@@ -495,7 +494,7 @@ def pressure_panel(ax: Axes, d: PanelData) -> Axes:
         offset = _signed(d.nuisance["P_offset"] * _KPA, 2)
         handles.append(_note(f"data: logged − P_offset ({offset} kPa)"))
     ax.set_ylabel("pressure [kPa gauge]")
-    legend_above(ax, handles, ncols=3)
+    legend_above(ax, handles, ncols=2)
     return finish_axes(ax)
 
 
