@@ -25,10 +25,10 @@
 # fetch`) it fits the built-in synthetic trial.
 
 # %%
+import io
 import os
 import sys
-
-import matplotlib.pyplot as plt  # noqa: F401  (in a notebook: figures are shown inline)
+from pathlib import Path
 
 from etid import paths
 from etid.errors import DataNotFoundError
@@ -69,11 +69,15 @@ print(result.summary())
 # the exact simulator (and the author's hand-tuned set, for a lab trial), with the residuals.
 
 # %%
-fig = fit_panels(result, trial)
-if "ipykernel" not in sys.modules:  # run as a script: nothing is shown, so save it
-    fig.savefig("02_fit.png", dpi=100)
+png = io.BytesIO()
+fit_panels(result, trial).savefig(png, format="png", dpi=100)
+if "ipykernel" in sys.modules:  # in a notebook: shown below the cell
+    from IPython.display import Image, display
+
+    display(Image(png.getvalue()))
+else:  # run as a script: written beside it
+    Path("02_fit.png").write_bytes(png.getvalue())
     print("wrote 02_fit.png")
-fig  # noqa: B018  (a notebook shows the value of the last line)
 
 # %% [markdown]
 # Parameters that ended on a bound are evidence of a model gap (or of bounds that are too
