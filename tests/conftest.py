@@ -28,6 +28,15 @@ def data_dir() -> Path:
 
 
 @pytest.fixture(scope="session")
+def data_layout(data_dir: Path):
+    """The data folder's layout (etid's, or a clone of evtMod such as `etid data fetch`
+    writes): ``data_layout.path(rel)`` is where the file named ``rel`` in etid's layout is."""
+    from etid.data.layout import layout_of
+
+    return layout_of(data_dir)
+
+
+@pytest.fixture(scope="session")
 def reference_dir(data_dir: Path) -> Path:
     try:
         return paths.reference_dir(data_dir)

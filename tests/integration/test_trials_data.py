@@ -40,14 +40,14 @@ def test_manifest_lists_fifteen_runs() -> None:
 
 
 @pytest.mark.parametrize("tid", IDS)
-def test_trial_loads(loaded: dict[str, trials.Trial], data_dir: Path, tid: str) -> None:
+def test_trial_loads(loaded: dict[str, trials.Trial], data_layout, tid: str) -> None:
     trial = loaded[tid]
     info = trial.info
     assert trial.id == info.id == tid
     assert isinstance(info.hash, str) and len(info.hash) == 8
     assert info.file is not None
     assert info.hash in Path(info.file).name
-    assert trial.path == data_dir / info.file
+    assert trial.path == data_layout.path(info.file)
     assert len(trial.sha256) == 64
     assert tuple(trial.data.columns) == TRIAL_COLUMNS
     assert all(dt == np.float64 for dt in trial.data.dtypes)
@@ -145,9 +145,9 @@ def test_missing_file_in_data_folder(tmp_path: Path) -> None:
     assert "github.com/blake5634/evtMod" in message
 
 
-def test_check_recording_summary(data_dir: Path) -> None:
+def test_check_recording_summary(data_layout) -> None:
     info = MANIFEST["tube1_t4"]
-    text = trials.check_recording(data_dir / str(info.file))
+    text = trials.check_recording(data_layout.path(str(info.file)))
     assert "15g42423" in text
     assert "tube1_t4" in text
     assert "566" in text  # samples
@@ -155,10 +155,10 @@ def test_check_recording_summary(data_dir: Path) -> None:
     assert info.flow_logging in text
 
 
-def test_read_recording_of_a_copy_is_a_user_trial(data_dir: Path, tmp_path: Path) -> None:
+def test_read_recording_of_a_copy_is_a_user_trial(data_layout, tmp_path: Path) -> None:
     info = MANIFEST["tube3_t3"]
     copy = tmp_path / "my_copy.csv"
-    copy.write_bytes((data_dir / str(info.file)).read_bytes())
+    copy.write_bytes(data_layout.path(str(info.file)).read_bytes())
     trial = trials.read_recording(copy)
     assert trial.id == "my_copy"
     assert trial.info.campaign == "user"

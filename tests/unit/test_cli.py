@@ -117,9 +117,9 @@ def test_params_unknown_set(capsys: pytest.CaptureFixture[str]) -> None:
 
 # ---- check -----------------------------------------------------------------------------------
 @pytest.mark.data
-def test_check_good_file(capsys: pytest.CaptureFixture[str], data_dir: Path) -> None:
+def test_check_good_file(capsys: pytest.CaptureFixture[str], data_layout) -> None:
     info = trials.load_manifest()["tube1_t4"]
-    path = data_dir / info.file
+    path = data_layout.path(info.file)
     code, out, err = run(capsys, "check", str(path))
     assert code == 0 and err == ""
     assert "15g42423" in out
@@ -148,9 +148,9 @@ CORRUPTIONS = ["empty", "header only", "renamed column", "text in a number", "tr
 @pytest.mark.data
 @pytest.mark.parametrize("kind", CORRUPTIONS)
 def test_check_corrupt_file(
-    capsys: pytest.CaptureFixture[str], data_dir: Path, tmp_path: Path, kind: str
+    capsys: pytest.CaptureFixture[str], data_layout, tmp_path: Path, kind: str
 ) -> None:
-    good = (data_dir / trials.load_manifest()["tube1_t2"].file).read_text()
+    good = data_layout.path(trials.load_manifest()["tube1_t2"].file).read_text()
     bad = tmp_path / "corrupt.csv"
     bad.write_text(_corruptions(good)[kind])
     line = assert_one_line_error(*run(capsys, "check", str(bad)))

@@ -291,10 +291,13 @@ REFERENCE_NAMES = (
 
 
 @pytest.mark.data
-def test_every_reference_file_is_covered(data_dir: Path) -> None:
+def test_every_reference_file_is_covered(data_layout) -> None:
+    from etid.data.layout import REFERENCE_FOLDERS
+
     on_disk = {
-        f"{p.parent.name}/{p.stem.removesuffix('Params').lower()}"
-        for p in (data_dir / "reference-fits").glob("*/Set*Params.txt")
+        f"{group}/{p.stem.removesuffix('Params').lower()}"
+        for group in REFERENCE_FOLDERS
+        for p in data_layout.path(f"reference-fits/{group}/x").parent.glob("Set*Params.txt")
     }
     assert on_disk == set(REFERENCE_NAMES)
 
