@@ -54,41 +54,62 @@ def read_listing(path: Path) -> dict[str, tuple[int, str]]:
     return out
 
 
+def _listing_path(data_dir: Path) -> Path:
+    return data_dir.parent / "upstream-layout.txt"
+
+
 @pytest.fixture(scope="module")
 def listing(data_dir: Path) -> dict[str, tuple[int, str]]:
-    path = data_dir.parent / "upstream-layout.txt"
-    if not path.is_file():
+    if not _listing_path(data_dir).is_file():
         pytest.skip(f"upstream-layout.txt not found beside {data_dir}")
-    return read_listing(path)
+    return read_listing(_listing_path(data_dir))
 
 
 @pytest.fixture(scope="module")
-def clone(data_dir: Path, listing, tmp_path_factory) -> Path:
-    """A fake clone of evtMod with evtParams inside, linked to the files of ``data_dir``."""
+def etid_dir(data_dir: Path) -> Path:
+    """The data folder, when it is in etid's layout (../shared/data/evtmod)."""
+    if layout_of(data_dir).kind != LAYOUT_ETID:
+        pytest.skip(f"{data_dir} is not in etid's layout (nothing to compare the clone with)")
+    return data_dir
+
+
+@pytest.fixture(scope="module")
+def clone(data_dir: Path, tmp_path_factory) -> Path:
+    """A clone of evtMod with evtParams inside: the data folder itself when it is one (as
+    `etid data fetch` writes), else a fake one linked to its files: every upstream file of
+    upstream-layout.txt with the same content (duplicates included), or, without the
+    listing, the pinned files of the registry."""
+    if layout_of(data_dir).kind == LAYOUT_UPSTREAM:
+        return data_dir
     local = {git_blob_sha1(p): p for p in data_dir.rglob("*") if p.is_file()}
+    wanted = {f.tree_path: f.git_sha1 for f in load_registry().files}
+    if _listing_path(data_dir).is_file():
+        wanted |= {path: sha1 for path, (_, sha1) in read_listing(_listing_path(data_dir)).items()}
     root = tmp_path_factory.mktemp("upstream") / "evtMod"
-    for tree_path, (_size, sha1) in listing.items():
+    for tree_path, sha1 in wanted.items():
         if sha1 in local:
             target = root / tree_path
             target.parent.mkdir(parents=True, exist_ok=True)
             target.symlink_to(local[sha1])
-    (root / "tuningResults03-Jul.csv").symlink_to(
-        data_dir / "reference-fits" / "tuningResults03-Jul.csv"
-    )  # not in the listing; identical to evtMod's at the pinned commit
     return root
 
 
 # ---- the registry ------------------------------------------------------------------------------
-def test_registry_matches_the_listing_and_the_local_files(data_dir: Path, listing) -> None:
+def test_registry_matches_the_listing(listing) -> None:
     reg = load_registry()
     assert {r.commit[:7] for r in reg.repositories.values()} == {"0466091", "a30ec16"}
-    local = {git_blob_sha1(p): p for p in data_dir.rglob("*") if p.is_file()}
-    assert len(reg.files) == len(local)  # every local file, once
     for f in reg.files:
         if f.tree_path in listing:
             assert listing[f.tree_path] == (f.size_bytes, f.git_sha1), f.tree_path
-        else:
+        else:  # not in the listing; identical to evtMod's at the pinned commit
             assert f.tree_path == "tuningResults03-Jul.csv"
+
+
+def test_registry_matches_the_local_files(data_dir: Path) -> None:
+    reg = load_registry()
+    local = {git_blob_sha1(p): p for p in data_dir.rglob("*") if p.is_file()}
+    assert len(reg.files) == len(local)  # every local file, once
+    for f in reg.files:
         mine = local[f.git_sha1]
         assert mine.stat().st_size == f.size_bytes
         assert sha256_of(mine) == f.sha256, f.tree_path
@@ -98,13 +119,13 @@ def test_registry_matches_the_listing_and_the_local_files(data_dir: Path, listin
         )
 
 
-def test_manifest_upstream_paths_are_the_identical_copies(data_dir: Path, listing) -> None:
+def test_manifest_upstream_paths_are_the_identical_copies(etid_dir: Path, listing) -> None:
     for info in load_manifest().values():
         for mine, theirs in ((info.file, info.upstream), (info.meta, info.upstream_meta)):
             if mine is None:
                 continue
             assert theirs in listing, f"{info.id}: {theirs}"
-            assert listing[theirs][1] == git_blob_sha1(data_dir / mine), f"{info.id}: {theirs}"
+            assert listing[theirs][1] == git_blob_sha1(etid_dir / mine), f"{info.id}: {theirs}"
     # of the duplicate copies upstream, the ones the author's own code reads
     assert load_manifest()["jul23_fill_lo"].upstream.startswith(
         "dataFlowTests23Jul/flowFixedVol/processed_data/"
@@ -115,8 +136,8 @@ def test_manifest_upstream_paths_are_the_identical_copies(data_dir: Path, listin
 
 
 # ---- reading a clone as it is ------------------------------------------------------------------
-def test_layouts_are_recognised(data_dir: Path, clone: Path) -> None:
-    assert layout_of(data_dir).kind == LAYOUT_ETID
+def test_layouts_are_recognised(etid_dir: Path, clone: Path) -> None:
+    assert layout_of(etid_dir).kind == LAYOUT_ETID
     lay = layout_of(clone)
     assert lay.kind == LAYOUT_UPSTREAM and lay.evtparams == clone / "evtParams"
     assert lay.path("reference-fits/2comp/Set1Params.txt") == (
