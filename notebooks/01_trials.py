@@ -22,8 +22,15 @@
 #
 # The flow is shown **as logged**: the May files read about ten times low (the author's
 # "10x flow rate hack"); the fits estimate the sensor gain instead of rescaling.
+#
+# Run it as a notebook (`jupytext --to ipynb --execute notebooks/01_trials.py`, or open it in
+# JupyterLab with jupytext) or as a script (`python notebooks/01_trials.py`, which writes the
+# figure to `01_trials.png` in the working directory). It needs the lab's data
+# (`etid data fetch`).
 
 # %%
+import sys
+
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -83,12 +90,15 @@ for label, (members, cmap, style) in groups.items():
         axes[0].plot(d[T], d[P_GAUGE] / 1e3, style, color=color, lw=1.2, label=name)
         axes[1].plot(d[T], d[FLOW] / M3_S_PER_LPM, style, color=color, lw=1.2)
         axes[2].plot(d[T], d[L_REEL] * 1e3, style, color=color, lw=1.2)
-axes[0].set_ylabel("pressure (kPa gauge)")
-axes[1].set_ylabel("flow (L/min, as logged)")
+axes[0].set_ylabel("pressure [kPa gauge]")
+axes[1].set_ylabel("flow [L/min, as logged]")
 axes[1].set_yscale("symlog", linthresh=1.0)
-axes[2].set_ylabel("reel length (mm)")
-axes[2].set_xlabel("time (s)")
+axes[2].set_ylabel("reel length [mm]")
+axes[2].set_xlabel("t [s]")
 for ax in axes:
     ax.grid(True, alpha=0.3)
 fig.legend(fontsize=7, ncol=3, loc="outside lower center")
 _title = fig.suptitle("The lab's 15 recordings (flow as logged: May reads ~10x low)")
+if "ipykernel" not in sys.modules:  # run as a script: nothing is shown, so save it
+    fig.savefig("01_trials.png", dpi=100)
+    print("wrote 01_trials.png")

@@ -399,7 +399,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             )
         opts = _options(params, args)
         nu = _nuisance_for(trial, params)
-    t_end = args.t_end or (min(8.0, trial.t_end_s + 0.01) if trial is not None else 8.0)
+    # the whole recording by default (a fit's window is only where it was fitted)
+    t_end = args.t_end or (trial.t_end_s + 0.01 if trial is not None else 8.0)
     t_end_model = t_end - nu.get("t_start", 0.0)
     traj = simulate(params, t_end=t_end_model, dt=args.dt, options=opts)
     if args.fit or trial is not None:
@@ -454,7 +455,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         name = trial.id if trial is not None else params.name.replace("/", "_")
         default = Path(args.out_dir or ".") / f"etid_{name}"
         stem = Path(args.out).with_suffix("") if args.out else default
-        _plot(traj, trial, params, nu, stem, ("png", "svg"), title=params.name)
+        _plot(traj, trial, params, nu, stem, ("png", "svg"))
     return EXIT_OK
 
 
@@ -480,11 +481,13 @@ def cmd_plot(args: argparse.Namespace) -> int:
             raise EtidError("--fit and --params/--param name two parameter sets: expected one")
         fit = FitResult.load(args.fit)
         trial = _fit_trial_for(fit, args)
-        stem, formats = _figure_target(args.out, Path(args.fit).with_suffix(""))
-        if formats != ("png",) and args.out:
-            raise EtidError(f"--out {args.out}: the figure of a fit is a PNG (expected FILE.png)")
-        check_writable(stem.with_suffix(".png"))
-        for p in fit_figure(fit, trial, stem, args.data_dir):
+        if args.out:  # FILE.png, .svg, .pdf, or a stem for PNG and SVG, as every plot
+            stem, formats = _figure_target(args.out, Path(args.fit).with_suffix(""))
+        else:  # the fit's own figure, beside it (as `etid fit` writes it)
+            stem, formats = Path(args.fit).with_suffix(""), ("png",)
+        check_writable(Path(f"{stem}.{formats[0]}"))
+        figure = fit_figure(fit, trial, stem, args.data_dir, t_end=args.t_end, formats=formats)
+        for p in figure:
             log.info("wrote %s", p)
         return EXIT_OK
     trial = _trial(args)
@@ -495,9 +498,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
     nu = _nuisance_for(trial, params)
     stem, formats = _figure_target(args.out, Path(f"etid_{trial.id}"))
     check_writable(Path(f"{stem}.{formats[0]}"))
-    t_end = args.t_end or min(8.0, trial.t_end_s + 0.01)
+    t_end = args.t_end or trial.t_end_s + 0.01
     traj = simulate(params, t_end=t_end - nu["t_start"], dt=args.dt, options=opts)
-    _plot(traj, trial, params, nu, stem, formats, title=params.name)
+    _plot(traj, trial, params, nu, stem, formats)
     return EXIT_OK
 
 
@@ -758,6 +761,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_verbosity(p)
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
+    from etid.data import fetch
+
+    fetch.add_parser(sub)
+
     s = add_command(
         sub,
         "trials",
@@ -857,7 +864,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_trial_source(s)
     add_params(s, "parameter set (default: the trial's hand-tuned set)")
-    s.add_argument("--fit", metavar="FILE", help="a saved fit: its figure")
+    s.add_argument(
+        "--fit",
+        metavar="FILE",
+        help="a saved fit: redraw its figure; --t-end beyond the fit window shows the prediction",
+    )
     add_out(s, "the figure: FILE.png, .svg or .pdf; without a suffix, PNG and SVG")
     _simulate_args(s)
     add_data_dir(s)

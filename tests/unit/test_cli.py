@@ -117,9 +117,9 @@ def test_params_unknown_set(capsys: pytest.CaptureFixture[str]) -> None:
 
 # ---- check -----------------------------------------------------------------------------------
 @pytest.mark.data
-def test_check_good_file(capsys: pytest.CaptureFixture[str], data_dir: Path) -> None:
+def test_check_good_file(capsys: pytest.CaptureFixture[str], data_layout) -> None:
     info = trials.load_manifest()["tube1_t4"]
-    path = data_dir / info.file
+    path = data_layout.path(info.file)
     code, out, err = run(capsys, "check", str(path))
     assert code == 0 and err == ""
     assert "15g42423" in out
@@ -148,9 +148,9 @@ CORRUPTIONS = ["empty", "header only", "renamed column", "text in a number", "tr
 @pytest.mark.data
 @pytest.mark.parametrize("kind", CORRUPTIONS)
 def test_check_corrupt_file(
-    capsys: pytest.CaptureFixture[str], data_dir: Path, tmp_path: Path, kind: str
+    capsys: pytest.CaptureFixture[str], data_layout, tmp_path: Path, kind: str
 ) -> None:
-    good = (data_dir / trials.load_manifest()["tube1_t2"].file).read_text()
+    good = data_layout.path(trials.load_manifest()["tube1_t2"].file).read_text()
     bad = tmp_path / "corrupt.csv"
     bad.write_text(_corruptions(good)[kind])
     line = assert_one_line_error(*run(capsys, "check", str(bad)))
@@ -255,3 +255,39 @@ def test_plot_demo(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
 
 def test_plot_needs_a_trial(capsys: pytest.CaptureFixture[str]) -> None:
     assert_one_line_error(*run(capsys, "plot"))
+
+
+@pytest.mark.data
+def test_plot_fit_redraws_a_saved_fit(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, data_dir: Path
+) -> None:
+    from etid.paths import PROJECT_ROOT
+
+    fit = tmp_path / "tube1_t2.json"
+    shutil.copy(PROJECT_ROOT / "fits" / "tube1_t2.json", fit)
+    code, out, err = run(capsys, "plot", "--fit", str(fit), "--data-dir", str(data_dir))
+    assert code == 0 and out == "" and f"wrote {tmp_path / 'tube1_t2.png'}" in err  # beside it
+    code, out, _ = run(capsys, "plot", "--fit", str(fit), "--out", str(tmp_path / "b"))
+    assert code == 0 and (tmp_path / "b.png").is_file() and (tmp_path / "b.svg").is_file()
+    line = assert_one_line_error(*run(capsys, "plot", "--fit", str(fit), "--params", "baseline"))
+    assert "--params" in line
+
+
+@pytest.mark.data
+def test_plot_covers_the_whole_recording(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, data_dir: Path, monkeypatch
+) -> None:
+    """tube2_t1 runs 16 s: the simulation is not cut at 8 s."""
+    from etid.report.figures import six_panel as module
+
+    seen = {}
+    original = module.six_panel
+
+    def spy(sim, *args, **kwargs):
+        seen["t_end"] = float(sim["t"].iloc[-1])
+        return original(sim, *args, **kwargs)
+
+    monkeypatch.setattr(module, "six_panel", spy)
+    code, _, _ = run(capsys, "plot", "--trial", "tube2_t1", "--out", str(tmp_path / "p"))
+    assert code == 0
+    assert seen["t_end"] >= trials.load_trial("tube2_t1", data_dir).t_end_s - 0.01

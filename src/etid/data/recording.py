@@ -49,7 +49,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from etid import paths
 from etid._io import os_error
 from etid.constants import (
     DEMO_TRIAL,
@@ -67,6 +66,7 @@ from etid.constants import (
     TRIAL_COLUMNS,
     T,
 )
+from etid.data.layout import data_layout
 from etid.data.manifest import (
     USER_ID_PREFIX,
     TrialInfo,
@@ -437,10 +437,14 @@ def _user_info(
 
 
 def manifest_file(info: TrialInfo, data_dir: str | Path | None = None) -> Path | None:
-    """Where the data folder holds a manifest trial's recording (None without a file)."""
+    """Where the data folder holds a manifest trial's recording, in either layout (None
+    without a file or a data folder)."""
     if info.file is None:
         return None
-    return paths.data_dir(data_dir, required=False) / info.file
+    try:
+        return data_layout(data_dir).path(info.file)
+    except EtidError:  # no data folder: no file can be the trial's
+        return None
 
 
 def _same_file(a: Path, b: Path | None) -> bool:
@@ -453,9 +457,9 @@ def _same_file(a: Path, b: Path | None) -> bool:
 def _manifest_info_for(path: Path, data_dir: str | Path | None) -> TrialInfo | None:
     """The manifest entry whose recording ``path`` is (the very file in the data folder)."""
     for info in read_manifest(manifest_path()).values():
-        if info.file and Path(info.file).name == path.name:
-            if _same_file(path, manifest_file(info, data_dir)):
-                return info
+        names = {Path(f).name for f in (info.file, info.upstream) if f}
+        if path.name in names and _same_file(path, manifest_file(info, data_dir)):
+            return info
     return None
 
 
@@ -616,8 +620,9 @@ def load_recorded_trial(name: str, data_dir: str | Path | None = None) -> Trial:
 
     Args:
         name: trial id, hash or alias (see :func:`~etid.data.manifest.resolve_trial_id`).
-        data_dir: the data folder (``--data-dir``); default ``$ETID_DATA_DIR`` or
-            ``../shared/data/evtmod`` (see :func:`etid.paths.data_dir`).
+        data_dir: the data folder (``--data-dir``), in etid's layout or a clone of evtMod;
+            default ``$ETID_DATA_DIR``, ``../shared/data/evtmod`` or where ``etid data fetch``
+            put the files (see :func:`etid.paths.data_dir`, :mod:`etid.data.layout`).
 
     Raises:
         EtidError: unknown name, data folder or file missing, or an invalid file.
@@ -629,12 +634,5 @@ def load_recorded_trial(name: str, data_dir: str | Path | None = None) -> Trial:
         )
     info = read_manifest(manifest_path())[tid]
     assert info.file is not None  # every manifest entry has a file
-    base = paths.data_dir(data_dir)
-    path = base / info.file
-    if not path.exists():
-        raise EtidError(
-            f"{Path(info.file).name}: not found in {path.parent} (expected the recording of "
-            f"trial {tid}, {info.file} under the data folder; get it from {paths.DATA_SOURCE}, "
-            f"or use --trial {DEMO_TRIAL} for the built-in synthetic trial)"
-        )
+    path = data_layout(data_dir).find(info.file, f"the recording of trial {tid}")
     return _read(path, info, rig=None)
