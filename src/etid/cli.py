@@ -518,6 +518,9 @@ def _fit_options(args: argparse.Namespace):
         kw["split"] = args.split
     if args.starts is not None:
         kw["n_starts"] = args.starts
+    if args.search is not None:
+        kw["search"] = args.search
+    kw["physical_start"] = args.start == "atmosphere"
     if getattr(args, "verbose", 0) >= 2:
         kw["ipopt_print_level"] = 5
     if args.fast or env_flag(ENV_FAST):
@@ -913,6 +916,21 @@ def build_parser() -> argparse.ArgumentParser:
         type=positive_int,
         metavar="N",
         help="multiple-shooting starts (default: 4, --fast 2)",
+    )
+    s.add_argument(
+        "--search",
+        choices=("global", "shooting"),
+        default=None,
+        help="global: multiple shooting, then the staged identification of the seed's §5 and "
+        "CMA-ES runs on the exact simulator; shooting: multiple shooting and a polish only "
+        "(default: global; --fast: shooting)",
+    )
+    s.add_argument(
+        "--start",
+        choices=("atmosphere", "reference"),
+        default="atmosphere",
+        help="initial pressure: atmospheric (the rig at rest), or the reference code's "
+        "one-compartment P(0) ≈ 92 kPa",
     )
     s.add_argument("--fast", action="store_true", help="fewer starts and stages (a quick look)")
     s.add_argument("--force", action="store_true", help="refit even if current, replace any fit")

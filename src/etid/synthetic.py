@@ -54,7 +54,7 @@ from etid.errors import EtidError
 from etid.model import exact
 from etid.model.options import ModelOptions
 from etid.model.registry import MODEL_INDEX, REGISTRY
-from etid.model.sensors import nuisance_values
+from etid.model.sensors import nuisance_values, processed_speed
 from etid.parameter_sets import ParameterSet
 from etid.simulate import n_steps_for
 
@@ -157,12 +157,9 @@ def correlated_noise(
 
 
 def lab_derivative(y: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """The lab's processed first derivative (``_2`` columns): (y[i] − y[i−2])/(t[i] − t[i−2])."""
-    d = np.zeros_like(y)
-    d[1] = (y[1] - y[0]) / (t[1] - t[0])
-    d[0] = d[1]
-    d[2:] = (y[2:] - y[:-2]) / (t[2:] - t[:-2])
-    return d
+    """The lab's processed first derivative (``_2`` columns): (y[i] − y[i−2])/(t[i] − t[i−2])
+    (:func:`etid.model.sensors.processed_speed`)."""
+    return processed_speed(y, t)
 
 
 def lab_second_derivative(y2: np.ndarray, t: np.ndarray) -> np.ndarray:

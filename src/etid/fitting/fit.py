@@ -28,6 +28,7 @@ import numpy as np
 from etid._io import code_version
 from etid.constants import KIND_EVERSION, PRESET_EVTMOD
 from etid.errors import EtidError
+from etid.fitting import optimum
 from etid.fitting.covariance import decision_covariance
 from etid.fitting.options import FitOptions
 from etid.fitting.polish import Polished, burst_polish, polish
@@ -35,7 +36,9 @@ from etid.fitting.problem import FitProblem, make_problem
 from etid.fitting.result import (
     Costs,
     FitResult,
+    OptimumRecord,
     PolishRecord,
+    RunRecord,
     Scores,
     ScreenRecord,
     SolverRecord,
@@ -74,6 +77,7 @@ class FitRun:
     sigma: dict[str, float]
     sigma_floor: dict[str, float] = field(default_factory=dict)
     polish: PolishRecord | None = None
+    optimum: OptimumRecord | None = None
     wall_time_s: float = 0.0
 
 
@@ -174,7 +178,7 @@ def run_fit(problem: FitProblem, progress: Progress = _quiet) -> FitRun:
 
     polish_rec = None
     final = exact_best[1]
-    if opt.polish:
+    if opt.polish and opt.search != "global":  # the global search takes the polish's part
         seeds = distinct(problem, candidates, opt.n_polish)
         polished: list[Polished] = []
         for c0, v0 in seeds:
@@ -196,6 +200,9 @@ def run_fit(problem: FitProblem, progress: Progress = _quiet) -> FitRun:
         polish_rec = PolishRecord(pol.cost, pol.nfev, pol.message, pol.wall_time_s, len(polished))
         if pol.cost <= exact_best[0]:
             final = pol.values
+    optimum_rec = None
+    if opt.search == "global":
+        final, optimum_rec = _global_search(problem, final, screened, rng, progress)
     return FitRun(
         screen=screen_rec,
         starts=start_recs,
@@ -206,8 +213,55 @@ def run_fit(problem: FitProblem, progress: Progress = _quiet) -> FitRun:
         sigma=dict(problem.sigma),
         sigma_floor=sigma_floor,
         polish=polish_rec,
+        optimum=optimum_rec,
         wall_time_s=time.perf_counter() - t_all,
     )
+
+
+def _global_search(
+    problem: FitProblem,
+    shooting_final: dict[str, float],
+    screened: list[tuple[float, dict[str, float]]],
+    rng: np.random.Generator,
+    progress: Progress,
+) -> tuple[dict[str, float], OptimumRecord]:
+    """The global stage (:mod:`etid.fitting.optimum`): the staged identification of the seed's
+    §5, then independent CMA-ES runs on the exact simulator from its best candidates, the
+    multiple-shooting result and the screen's best points; the best point by the profiled
+    likelihood J wins (the shooting result if the search did not beat it)."""
+    opt = problem.options
+    start = {**problem.start_values(), **shooting_final}
+    staged = optimum.staged_candidates(
+        problem, start, opt.n_screen * 4, int(rng.integers(1 << 31)), progress
+    )
+    others = [shooting_final] + [v for _, v in screened[:10]]
+    rec = optimum.search(
+        problem,
+        staged[:20],
+        others=others,
+        n_runs=opt.n_runs,
+        maxfevals=opt.cma_maxfevals,
+        seed=int(rng.integers(1 << 31)),
+        known=optimum.focused_names(problem),
+        progress=progress,
+    )
+    J_shoot, _ = optimum.ExactObjective(problem, shooting_final).full_values(shooting_final)
+    verdict = optimum.verdict_text(rec)
+    progress(f"{verdict} (J {rec['J']:.5g}; multiple shooting {J_shoot:.5g})")
+    record = OptimumRecord(
+        J=float(rec["J"]),
+        J_shooting=float(J_shoot),
+        runs=[RunRecord(**r) for r in rec["runs"]],
+        n_runs=int(rec["n_runs"]),
+        n_agree=int(rec["n_agree"]),
+        reached=bool(rec["reached"]),
+        nfev=int(rec["nfev"]),
+        wall_time_s=float(rec["wall_time_s"]),
+        verdict=verdict,
+    )
+    if rec["J"] <= J_shoot:
+        return {k: rec["values"][k] for k in (*problem.free, *problem.nuisance)}, record
+    return shooting_final, record
 
 
 # ---- public API ----------------------------------------------------------------------------
@@ -244,12 +298,19 @@ def _at_bounds(problem: FitProblem, values: Mapping[str, float]) -> dict[str, st
 
 def _solver_record(run: FitRun) -> SolverRecord:
     last = run.stages[-1]
+    summary = (
+        f"IPOPT multiple shooting, {len(run.starts)} starts × {len(run.stages)} stages "
+        f"(last: {last.status}, {last.iterations} it)"
+    )
+    if run.optimum is not None:
+        summary += (
+            f", then {run.optimum.n_runs} CMA-ES + Nelder–Mead runs on the exact simulator "
+            f"({run.optimum.nfev} runs)"
+        )
+    if run.polish is not None:
+        summary += f", Nelder–Mead polish {run.polish.nfev} evaluations"
     return SolverRecord(
-        summary=(
-            f"IPOPT multiple shooting, {len(run.starts)} starts × {len(run.stages)} stages "
-            f"(last: {last.status}, {last.iterations} it), Nelder–Mead polish "
-            f"{run.polish.nfev if run.polish else 0} evaluations"
-        ),
+        summary=summary,
         status=last.status,
         iterations=int(
             sum(s.iterations for s in run.stages) + sum(s.iterations for s in run.starts[1:])
@@ -258,6 +319,7 @@ def _solver_record(run: FitRun) -> SolverRecord:
         starts=run.starts,
         stages=run.stages,
         polish=run.polish,
+        optimum=run.optimum,
     )
 
 

@@ -51,7 +51,10 @@ files are processed (smoothed), so their point-to-point noise is far below what 
 reaches, and would let one signal dominate."""
 
 
+SEARCHES = ("global", "shooting")
+"""How a fit searches (:attr:`FitOptions.search`)."""
 QUICK_BUDGET: dict[str, Any] = {
+    "search": "shooting",
     "n_screen": 128,
     "n_polish": 1,
     "polish_maxfev": 300,
@@ -104,6 +107,20 @@ class FitOptions:
     polish_maxfev: int = 1000
     reference_start: bool = False
     """Also start from the author's hand-tuned set for the trial (off: fits use no hand tuning)."""
+    physical_start: bool = True
+    """Start the model at atmospheric pressure in every compartment model (a rig starts at
+    rest, open to the atmosphere). False keeps the reference code's one-compartment start at
+    P(0) ≈ 92 kPa (model option ``initial_moles_exclude_supply_line``), for its golden runs."""
+    search: str = "global"
+    """``global``: after the multiple-shooting stages (proposals), the staged identification
+    of the seed's §5 and independent CMA-ES runs with a Nelder–Mead finish on the exact
+    simulator's profiled likelihood (:mod:`etid.fitting.optimum`); ``shooting``: the stages
+    and the Nelder–Mead polish alone."""
+    n_runs: int = 3
+    """Independent CMA-ES runs of the global search (more are added, up to twice as many,
+    until two agree)."""
+    cma_maxfevals: int = 3000
+    """Exact-simulator runs per CMA-ES run."""
 
     def __post_init__(self) -> None:
         if self.compartments == 1 and "ET_Res_ratio" in self.free and self.preset == PRESET_EVTMOD:
@@ -149,6 +166,10 @@ class FitOptions:
                 f"{n_screen + 1} (the starts are the best screened points and the start)"
             )
         integer("n_polish", 0)
+        integer("n_runs", 1)
+        integer("cma_maxfevals", 10)
+        if self.search not in SEARCHES:
+            raise EtidError(f"fit option search = {self.search!r}: expected one of {SEARCHES}")
         integer("n_burst_starts", 0)
         integer("polish_maxfev", 1)
         if integer("ipopt_print_level", 0) > 12:
@@ -180,7 +201,7 @@ class FitOptions:
     @classmethod
     def quick(cls, **overrides: Any) -> FitOptions:
         """A quick look (``--fast``, ``$ETID_FAST``): fewer screened points, starts, stages
-        and polish evaluations."""
+        and polish evaluations, and no global search."""
         kw: dict[str, Any] = {"n_starts": 2, **QUICK_BUDGET}
         kw.update(overrides)
         return cls(**kw)
@@ -200,12 +221,15 @@ class FitOptions:
             "split": self.split or preset(self.preset).split,
             "bounds": self.bounds,
             "budget": "fast" if self.is_quick else "full",
+            "search": self.search,
+            "start": "atmosphere" if self.physical_start else "reference",
         }
 
     def variant(self) -> str:
         """The folder of fits of this :meth:`kind` under the fits root (``fits/``): ``""`` for
         the default, else its differences joined by ``-``: ``one`` (one compartment), the
-        preset (``seed``), the split, ``wide`` (bounds), ``fast`` (the quick budget).
+        preset (``seed``), the split, ``wide`` (bounds), ``fast`` (the quick budget),
+        ``shooting`` (no global search), ``reference-start`` (the reference code's P(0)).
 
         >>> FitOptions(compartments=1).variant(), FitOptions.quick(bounds="wide").variant()
         ('one', 'wide-fast')
@@ -220,6 +244,10 @@ class FitOptions:
             parts.append(k["bounds"])
         if k["budget"] != default["budget"]:
             parts.append(k["budget"])
+        elif k["search"] != default["search"]:  # a quick look is a shooting search anyway
+            parts.append(k["search"])
+        if k["start"] != default["start"]:
+            parts.append(f"{k['start']}-start")
         return "-".join(parts)
 
     @property

@@ -211,8 +211,8 @@ class FitProblem:
 
     def predictions(self, rows: np.ndarray, P_atm: float, nu: Mapping[str, float]) -> dict:
         """Sensor readings (:func:`etid.model.sensors.readings`) of simulator rows at the
-        data's sample times."""
-        return sensors.readings(exact.outputs(rows), nu, P_atm)
+        data's sample times (the speed as the lab's processing reads it)."""
+        return sensors.readings(exact.outputs(rows), nu, P_atm, self.t)
 
     def profile_nuisance(
         self,
@@ -383,8 +383,11 @@ def base_parameter_set(
 
 
 def model_options_for(options: FitOptions) -> ModelOptions:
-    """Model options of a fit: the preset, with the fit's compartments and split."""
+    """Model options of a fit: the preset, with the fit's compartments and split, and (by
+    default) the rig's physical start at atmospheric pressure."""
     overrides: dict[str, Any] = {"compartments": options.compartments}
+    if options.physical_start:
+        overrides["initial_moles_exclude_supply_line"] = False  # P(0) = Patm
     if options.split is not None:
         overrides["split"] = options.split
     return preset(options.preset, **overrides)

@@ -265,6 +265,36 @@ class PolishRecord:
 
 
 @dataclass
+class RunRecord:
+    """One independent run of the global search (CMA-ES, then Nelder–Mead)."""
+
+    J: float
+    start_J: float
+    nfev: int
+    wall_time_s: float
+
+
+@dataclass
+class OptimumRecord:
+    """The global search on the exact simulator (:mod:`etid.fitting.optimum`) and its verdict.
+
+    ``J`` the best profiled negative log-likelihood (½ Σ_s w_s log mean r_s²), ``J_shooting``
+    that of the multiple-shooting result; ``runs``; ``n_agree`` runs ended within the
+    agreement tolerance of the best; ``reached`` whether the optimum is taken as reached;
+    ``verdict`` in words."""
+
+    J: float
+    J_shooting: float
+    runs: list[RunRecord]
+    n_runs: int
+    n_agree: int
+    reached: bool
+    nfev: int
+    wall_time_s: float
+    verdict: str
+
+
+@dataclass
 class SolverRecord:
     """How the optimum was reached: the screen, the starts, the stages and the polish."""
 
@@ -275,6 +305,7 @@ class SolverRecord:
     starts: list[StartRecord] = field(default_factory=list)
     stages: list[StageRecord] = field(default_factory=list)
     polish: PolishRecord | None = None
+    optimum: OptimumRecord | None = None
 
 
 @dataclass
@@ -387,6 +418,8 @@ class FitResult(SavedResult):
             f"  solver    {self.solver.summary}",
             f"  wall time {self.wall_time_s:.1f} s",
         ]
+        if self.solver.optimum is not None:
+            lines.append(f"  optimum   {self.solver.optimum.verdict}")
         if self.n_data is not None and self.chi2 is not None:
             lines.append(
                 f"  data      {self.n_data} samples, {self.n_free} variables, χ² {self.chi2:.4g}, "

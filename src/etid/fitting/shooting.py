@@ -256,7 +256,8 @@ class ShootingNLP:
                 "multiple shooting has no sensor lag or delay yet: expected them 0 "
                 "(fit them on the exact simulator)"
             )
-        pred = sensors.readings({name: Yk[i, :].T for i, name in enumerate(OUTPUTS)}, nu, P_atm)
+        outputs = {name: Yk[i, :].T for i, name in enumerate(OUTPUTS)}
+        pred = sensors.readings(outputs, nu, P_atm, problem.t)
         w = problem.weights
         res = []
         for sgl in SIGNALS:

@@ -85,14 +85,40 @@ def length_reading(L: Any, L_offset: Any) -> Any:
     return L + L_offset
 
 
-def readings(outputs: Mapping[str, Any], nu: Mapping[str, Any], P_atm: Any) -> dict[str, Any]:
+def processed_speed(L: Any, t: np.ndarray) -> Any:
+    """The lab's processed reel speed (the ``reel_lin_mm_2`` column) of a reel length sampled
+    at times ``t`` [s]: (L[i] − L[i−2])/(t[i] − t[i−2]), a one-sample-lagged difference (the May
+    2024 files' ``_2`` columns agree with it to 3–9 % RMS), the first two samples from the first
+    difference. A model's speed is compared with the data's after the same processing: the
+    instantaneous L̇ leads it by a sample (~20 ms), far above the noise at 0.2–0.4 m/s bursts.
+    ``L`` is a NumPy array or a CasADi column."""
+    t = np.asarray(t, float)
+    if len(t) < 3:
+        return np.gradient(np.asarray(L, float), t) if len(t) > 1 else 0.0 * L
+    d2 = (L[2:] - L[:-2]) / (t[2:] - t[:-2])
+    d1 = (L[1] - L[0]) / (t[1] - t[0])
+    if isinstance(L, np.ndarray):
+        return np.concatenate([[d1, d1], d2])
+    import casadi as ca
+
+    return ca.vertcat(d1, d1, d2)
+
+
+def readings(
+    outputs: Mapping[str, Any],
+    nu: Mapping[str, Any],
+    P_atm: Any,
+    t: np.ndarray | None = None,
+) -> dict[str, Any]:
     """Sensor readings (``SIGNALS``) of model outputs (``P_sensor``, ``f_source``, ``L``,
-    ``L_dot``) with nuisance values ``nu``."""
+    ``L_dot``) with nuisance values ``nu``. With the sample times ``t`` [s] the speed is what
+    the lab's processing reads (:func:`processed_speed`), else the model's L̇."""
+    L = outputs["L"]
     return {
         "pressure": pressure_reading(outputs["P_sensor"], P_atm, nu["P_offset"]),
         "flow": flow_reading(outputs["f_source"], nu["flow_gain"]),
-        "length": length_reading(outputs["L"], nu["L_offset"]),
-        "speed": outputs["L_dot"],
+        "length": length_reading(L, nu["L_offset"]),
+        "speed": outputs["L_dot"] if t is None else processed_speed(L, t),
     }
 
 
