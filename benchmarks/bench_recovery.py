@@ -161,11 +161,16 @@ def fit_one(job: dict) -> dict:
         "--force",
         *job["extra"],
     ]
-    saved = stem.parent / f"fits_{job['tag']}" / f"{stem.name}.json"
+    fits = stem.parent / f"fits_{job['tag']}"
+
+    def saved_fit() -> Path:  # fits with non-default options go to a folder of their own
+        found = sorted(fits.rglob(f"{stem.name}.json"), key=lambda p: p.stat().st_mtime)
+        return found[-1] if found else fits / f"{stem.name}.json"
+
     if job.get("rescore"):
-        if not saved.is_file():
+        if not saved_fit().is_file():
             return {"trial": stem.name, "status": "not fitted"}
-        res = FitResult.load(saved)
+        res = FitResult.load(saved_fit())
         wall = float(res.wall_time_s)
     else:
         buf = io.StringIO()
@@ -176,7 +181,7 @@ def fit_one(job: dict) -> dict:
         (stem.parent / f"{stem.name}.{job['tag']}.log").write_text(buf.getvalue())
         if rc != 0:
             return {"trial": stem.name, "status": f"exit {rc}", "wall_s": wall}
-        res = FitResult.load(saved)
+        res = FitResult.load(saved_fit())
     trial = read_recording(stem.with_suffix(".csv"), rig=stem.with_suffix(".toml"))
     opts = FitOptions.from_dict(res.fit_options)
     truth = truth_scores(trial, stem.with_suffix(".truth.json"), opts).as_dict()
@@ -198,6 +203,8 @@ def fit_one(job: dict) -> dict:
     opt = res.solver.optimum
     row["verdict"] = "n/a" if opt is None else ("reached" if opt.reached else "not confirmed")
     row["n_agree"] = "" if opt is None else f"{opt.n_agree}/{opt.n_runs}"
+    ratios = getattr(opt, "noise_ratio", None) or {}
+    row["max_noise_ratio"] = max(ratios.values()) if ratios else np.nan
     for n in res.free:
         tv = ps[n]
         row[f"relerr_{n}"] = (res.parameters[n] - tv) / tv if tv else np.nan
@@ -290,10 +297,15 @@ def main(argv: list[str] | None = None) -> int:
                 "rescore": args.rescore,
             }
         )
-    if args.only:
-        keep = {int(k) for k in args.only.split(",")}
-        jobs = [j for i, j in enumerate(jobs) if i in keep]
+    if args.only:  # in the order given
+        jobs = [jobs[int(k)] for k in args.only.split(",")]
     rows = []
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    name = f"recovery_{args.bounds}{args.suffix}"
+
+    def save_rows() -> None:  # after every trial: a stopped run keeps what it measured
+        pd.DataFrame(rows).to_csv(RESULTS / f"{name}.csv", index=False)
+
     if args.jobs > 1:
         with ProcessPoolExecutor(args.jobs) as ex:
             for r in ex.map(fit_one, jobs):
@@ -305,10 +317,9 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps({k: r.get(k) for k in ("trial", "worst_ratio", "verdict", "wall_s")}))
             sys.stdout.flush()
             rows.append(r)
+            save_rows()
+    save_rows()
     df = pd.DataFrame(rows)
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    name = f"recovery_{args.bounds}{args.suffix}"
-    df.to_csv(RESULTS / f"{name}.csv", index=False)
     text = summarise(df, args.bounds, args)
     (RESULTS / f"{name}.md").write_text(text)
     print(text)

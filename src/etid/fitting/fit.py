@@ -30,6 +30,8 @@ from etid.constants import KIND_EVERSION, PRESET_EVTMOD
 from etid.errors import EtidError
 from etid.fitting import optimum
 from etid.fitting.covariance import decision_covariance
+from etid.fitting.noise import noise_ratios
+from etid.fitting.objective import ExactObjective
 from etid.fitting.options import FitOptions
 from etid.fitting.polish import Polished, burst_polish, polish
 from etid.fitting.problem import FitProblem, make_problem
@@ -225,43 +227,51 @@ def _global_search(
     rng: np.random.Generator,
     progress: Progress,
 ) -> tuple[dict[str, float], OptimumRecord]:
-    """The global stage (:mod:`etid.fitting.optimum`): the staged identification of the seed's
-    §5, then independent CMA-ES runs on the exact simulator from its best candidates, the
-    multiple-shooting result and the screen's best points; the best point by the profiled
-    likelihood J wins (the shooting result if the search did not beat it)."""
+    """The global stage (:mod:`etid.fitting.optimum`): independent runs of the search (a
+    teacher-forced fit at the switching events read off the reel, the thresholds from its
+    drive pressure, a free-running local search), the multiple-shooting result and the
+    screen's best points as proposals; the best point by the profiled likelihood J wins (the
+    shooting result if the search did not beat it). The verdict: reached when at least two
+    runs agree, with each signal's residual RMS against the data's own noise."""
     opt = problem.options
     start = {**problem.start_values(), **shooting_final}
-    staged = optimum.staged_candidates(
-        problem, start, opt.n_screen * 4, int(rng.integers(1 << 31)), progress
-    )
-    others = [shooting_final] + [v for _, v in screened[:10]]
-    rec = optimum.search(
+    res = optimum.search(
         problem,
-        staged[:20],
-        others=others,
+        start,
         n_runs=opt.n_runs,
-        maxfevals=opt.cma_maxfevals,
         seed=int(rng.integers(1 << 31)),
-        known=optimum.focused_names(problem),
+        proposals=[shooting_final] + [v for _, v in screened[:10]],
         progress=progress,
     )
-    J_shoot, _ = optimum.ExactObjective(problem, shooting_final).full_values(shooting_final)
-    verdict = optimum.verdict_text(rec)
-    progress(f"{verdict} (J {rec['J']:.5g}; multiple shooting {J_shoot:.5g})")
+    J_shoot, _ = ExactObjective(problem, start).full_values(shooting_final)
+    names = (*problem.free, *problem.nuisance)
+    final = {k: res.values[k] for k in names} if res.J <= J_shoot else shooting_final
+    ratios = noise_ratios(problem, final)
+    verdict = optimum.verdict_text(res, ratios)
+    progress(f"{verdict} (J {res.J:.5g}; multiple shooting {J_shoot:.5g})")
     record = OptimumRecord(
-        J=float(rec["J"]),
+        J=float(min(res.J, J_shoot)),
         J_shooting=float(J_shoot),
-        runs=[RunRecord(**r) for r in rec["runs"]],
-        n_runs=int(rec["n_runs"]),
-        n_agree=int(rec["n_agree"]),
-        reached=bool(rec["reached"]),
-        nfev=int(rec["nfev"]),
-        wall_time_s=float(rec["wall_time_s"]),
+        runs=[
+            RunRecord(
+                J=float(r.J),
+                start_J=float(r.start_J),
+                nfev=int(r.nfev),
+                wall_time_s=float(r.wall_time_s),
+                stages={k: float(v) for k, v in r.stages.items()},
+            )
+            for r in res.runs
+        ],
+        n_runs=len(res.runs),
+        n_agree=int(res.n_agree),
+        reached=bool(res.reached),
+        nfev=int(res.nfev),
+        wall_time_s=float(res.wall_time_s),
         verdict=verdict,
+        events=int(res.events),
+        noise_ratio={k: float(v) for k, v in ratios.items()},
     )
-    if rec["J"] <= J_shoot:
-        return {k: rec["values"][k] for k in (*problem.free, *problem.nuisance)}, record
-    return shooting_final, record
+    return final, record
 
 
 # ---- public API ----------------------------------------------------------------------------
@@ -304,8 +314,8 @@ def _solver_record(run: FitRun) -> SolverRecord:
     )
     if run.optimum is not None:
         summary += (
-            f", then {run.optimum.n_runs} CMA-ES + Nelder–Mead runs on the exact simulator "
-            f"({run.optimum.nfev} runs)"
+            f", then {run.optimum.n_runs} runs of the global search (forced fit, thresholds, "
+            f"CMA-ES) on the exact simulator ({run.optimum.nfev} simulations)"
         )
     if run.polish is not None:
         summary += f", Nelder–Mead polish {run.polish.nfev} evaluations"

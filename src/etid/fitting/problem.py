@@ -29,6 +29,7 @@ from etid.constants import (
 from etid.data import Trial, find_bursts
 from etid.data.rig import brake_torque_prior
 from etid.errors import EtidError
+from etid.fitting.noise import noise_level
 from etid.fitting.options import FitOptions
 from etid.fitting.result import FitResult, Scores
 from etid.model import exact, sensors
@@ -50,16 +51,6 @@ def _reel_speed(data: Any) -> np.ndarray:
     if np.all(np.isfinite(v)):
         return v
     return np.gradient(data[L_REEL].to_numpy(float), data[T].to_numpy(float))
-
-
-def noise_level(y: np.ndarray, floor_fraction: float) -> float:
-    """Robust point-to-point noise (MAD of second differences / √6), floored at a fraction
-    of the signal's range."""
-    y = np.asarray(y, float)
-    d2 = np.diff(y, 2)
-    hf = 1.4826 * np.median(np.abs(d2 - np.median(d2))) / np.sqrt(6.0) if len(d2) else 0.0
-    span = float(np.ptp(y)) if len(y) else 0.0
-    return float(max(hf, floor_fraction * span, 1e-12))
 
 
 @dataclass

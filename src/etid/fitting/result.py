@@ -266,12 +266,15 @@ class PolishRecord:
 
 @dataclass
 class RunRecord:
-    """One independent run of the global search (CMA-ES, then Nelder–Mead)."""
+    """One independent run of the global search (:func:`etid.fitting.optimum.one_run`):
+    ``J`` where it ended, ``start_J`` at its start on the exact simulator at the fit's step,
+    ``stages`` J after each of its stages (screen, forced, thresholds or coarse, local)."""
 
     J: float
     start_J: float
     nfev: int
     wall_time_s: float
+    stages: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -280,8 +283,10 @@ class OptimumRecord:
 
     ``J`` the best profiled negative log-likelihood (½ Σ_s w_s log mean r_s²), ``J_shooting``
     that of the multiple-shooting result; ``runs``; ``n_agree`` runs ended within the
-    agreement tolerance of the best; ``reached`` whether the optimum is taken as reached;
-    ``verdict`` in words."""
+    agreement tolerance of the best; ``reached`` whether the optimum is taken as reached (at
+    least two independent runs agree); ``events`` the switching events read off the reel;
+    ``noise_ratio`` each fitted signal's residual RMS over the data's own point-to-point noise
+    (:mod:`etid.fitting.noise`) at the result; ``verdict`` in words."""
 
     J: float
     J_shooting: float
@@ -292,6 +297,8 @@ class OptimumRecord:
     nfev: int
     wall_time_s: float
     verdict: str
+    events: int = 0
+    noise_ratio: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass

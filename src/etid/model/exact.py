@@ -112,12 +112,19 @@ def _transition(mode, lo, hi, slack_exists, no_slack, reference_table):
     return SS if slack_exists else ST
 
 
+NO_SCHEDULE = np.zeros(0, dtype=np.int64)
+"""The empty mode schedule: the thresholds decide GROWING and STUCK (eq. 19)."""
+
+
 @numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy")
-def _run(p_array, o, L_tab, R_tab, dt, n_steps, rec_steps, out):
+def _run(p_array, o, L_tab, R_tab, dt, n_steps, rec_steps, out, toggles, release):
     """Simulate ``n_steps`` steps; write the rows of ``rec_steps`` (sorted) into ``out``.
 
     ``p_array``: model parameters (``etid.model.registry.PARAM`` order); ``o``: encoded options
-    (:class:`~etid.model.options.OptionVector`)."""
+    (:class:`~etid.model.options.OptionVector`); ``toggles``: a mode schedule, the sorted steps
+    at which the tip is switched between STUCK (from the start) and GROWING whatever the
+    thresholds say, from step ``release`` on (before it, and with no toggles, the thresholds
+    decide)."""
     # the parameters as a tuple: values the compiler knows are not written by the loop (an array
     # might alias ``out``), so everything computed from them alone is hoisted out of the loop
     p = to_fixed_tuple(p_array, N_PARAMETERS)
@@ -134,6 +141,8 @@ def _run(p_array, o, L_tab, R_tab, dt, n_steps, rec_steps, out):
     if o.switching == ph.CODE_FORCE_SWITCHING:
         x_prev = 0.0
     Lc_prev = 0.0
+    scheduled = len(toggles) > 0
+    n_toggled = 0
 
     j = 0
     n_rec = len(rec_steps)
@@ -147,6 +156,12 @@ def _run(p_array, o, L_tab, R_tab, dt, n_steps, rec_steps, out):
         x = x_prev if o.switch_on_previous_pressure else a.x_switch
         lo = x < a.x_stuck
         hi = x > a.x_breakaway
+        if scheduled:  # the mode schedule overrides the thresholds
+            while n_toggled < len(toggles) and toggles[n_toggled] <= k:
+                n_toggled += 1
+            if k >= release:
+                hi = n_toggled % 2 == 1
+                lo = not hi
         slack_exists = a.crumple_excess > o.slack_threshold_m
         mode = _transition(
             mode, lo, hi, slack_exists, Lc_prev < o.slack_threshold_m, reference_table
@@ -232,7 +247,24 @@ def _run(p_array, o, L_tab, R_tab, dt, n_steps, rec_steps, out):
 @numba.njit(parallel=True, cache=True, fastmath=FASTMATH, error_model="numpy")
 def _run_batch(P, o, L_tab, R_tab, dt, n_steps, rec_steps, out):
     for i in numba.prange(P.shape[0]):
-        _run(P[i], o, L_tab, R_tab, dt, n_steps, rec_steps, out[i])
+        _run(P[i], o, L_tab, R_tab, dt, n_steps, rec_steps, out[i], NO_SCHEDULE, 0)
+
+
+@numba.njit(parallel=True, cache=True, fastmath=FASTMATH, error_model="numpy")
+def _run_batch_each(P, o, L_tab, R_tab, dt, n_steps, rec_steps, out, T, release):
+    """As :func:`_run_batch`, each set with its own recorded steps (row i of ``rec_steps``),
+    number of steps (``n_steps[i]``) and mode schedule (row i of ``T``, or none, from step
+    ``release[i]`` on)."""
+    for i in numba.prange(P.shape[0]):
+        _run(P[i], o, L_tab, R_tab, dt, n_steps[i], rec_steps[i], out[i], T[i], release[i])
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _run_serial_each(P, o, L_tab, R_tab, dt, n_steps, rec_steps, out, T, release):
+    """:func:`_run_batch_each` in the calling thread (small batches: starting the parallel
+    workers costs more than the runs)."""
+    for i in range(P.shape[0]):
+        _run(P[i], o, L_tab, R_tab, dt, n_steps[i], rec_steps[i], out[i], T[i], release[i])
 
 
 def _model_fingerprint() -> str:
@@ -257,7 +289,7 @@ def _drop_stale_cache() -> None:
             return
     except OSError:
         pass
-    for kernel in (_run, _run_batch, _transition):
+    for kernel in (_run, _run_batch, _run_batch_each, _run_serial_each, _transition):
         kernel._cache.flush()
     try:
         stamp.write_text(fingerprint)
@@ -289,22 +321,56 @@ def run(
         int(n_steps),
         rec,
         out,
+        NO_SCHEDULE,
+        0,
     )
     return out
+
+
+PARALLEL_MIN_SETS = 64
+"""Batches with per-set recorded steps run in parallel from this many sets on."""
 
 
 def run_batch(
     P: np.ndarray,
     options: ModelOptions,
     dt: float,
-    n_steps: int,
+    n_steps: int | np.ndarray,
     rec_steps: np.ndarray,
+    schedules: np.ndarray | None = None,
+    release: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Run many parameter vectors (rows of ``P``) in parallel: shape (n_sets, n_rec, N_COLUMNS)."""
+    """Run many parameter vectors (rows of ``P``) in parallel: shape (n_sets, n_rec, N_COLUMNS).
+
+    ``rec_steps`` is one sorted vector of steps for every set, or a 2-D array with one row per
+    set (each set recording only its own samples, e.g. for its own start time; ``n_steps``
+    may then be one count per set). Only the recorded rows are written, so a batch costs
+    about what its steps cost. ``schedules`` (n_sets × n_toggles, sorted steps): each set's
+    mode schedule, the steps at which the tip is switched between STUCK (from the start) and
+    GROWING regardless of its thresholds (a teacher-forced run, see
+    :mod:`etid.fitting.events`), from the step ``release[i]`` on (default 0: throughout;
+    before it the thresholds decide)."""
     P = np.ascontiguousarray(np.atleast_2d(P), float)
     rec = np.ascontiguousarray(rec_steps, dtype=np.int64)
-    out = np.zeros((P.shape[0], len(rec), N_COLUMNS))
     L_tab, R_tab = options.radius_arrays()
+    if rec.ndim == 2 or schedules is not None:
+        if rec.ndim == 1:
+            rec = np.ascontiguousarray(np.broadcast_to(rec, (P.shape[0], len(rec))))
+        if rec.shape[0] != P.shape[0]:
+            raise ValueError(f"rec_steps has {rec.shape[0]} rows for {P.shape[0]} sets")
+        n = np.ascontiguousarray(np.broadcast_to(n_steps, (P.shape[0],)), dtype=np.int64)
+        T = np.zeros((P.shape[0], 0), np.int64) if schedules is None else schedules
+        T = np.ascontiguousarray(T, dtype=np.int64)
+        if T.ndim != 2 or T.shape[0] != P.shape[0]:
+            raise ValueError(f"schedules: expected {P.shape[0]} rows of toggle steps")
+        R = np.zeros(P.shape[0], np.int64) if release is None else release
+        R = np.ascontiguousarray(np.broadcast_to(R, (P.shape[0],)), dtype=np.int64)
+        out = np.zeros((P.shape[0], rec.shape[1], N_COLUMNS))
+        kernel = _run_batch_each if P.shape[0] >= PARALLEL_MIN_SETS else _run_serial_each
+        _announce_compile(kernel)
+        kernel(P, options.encoded(), L_tab, R_tab, float(dt), n, rec, out, T, R)
+        return out
+    out = np.zeros((P.shape[0], len(rec), N_COLUMNS))
     _announce_compile(_run_batch)
     _run_batch(P, options.encoded(), L_tab, R_tab, float(dt), int(n_steps), rec, out)
     return out

@@ -91,16 +91,19 @@ def processed_speed(L: Any, t: np.ndarray) -> Any:
     2024 files' ``_2`` columns agree with it to 3–9 % RMS), the first two samples from the first
     difference. A model's speed is compared with the data's after the same processing: the
     instantaneous L̇ leads it by a sample (~20 ms), far above the noise at 0.2–0.4 m/s bursts.
-    ``L`` is a NumPy array or a CasADi column."""
+    ``L`` is a NumPy array (time along its first axis) or a CasADi column."""
     t = np.asarray(t, float)
     if len(t) < 3:
-        return np.gradient(np.asarray(L, float), t) if len(t) > 1 else 0.0 * L
-    d2 = (L[2:] - L[:-2]) / (t[2:] - t[:-2])
-    d1 = (L[1] - L[0]) / (t[1] - t[0])
+        return np.gradient(np.asarray(L, float), t, axis=0) if len(t) > 1 else 0.0 * L
     if isinstance(L, np.ndarray):
-        return np.concatenate([[d1, d1], d2])
+        dt2 = (t[2:] - t[:-2]).reshape((-1,) + (1,) * (L.ndim - 1))
+        d2 = (L[2:] - L[:-2]) / dt2
+        d1 = (L[1] - L[0]) / (t[1] - t[0])
+        return np.concatenate([np.stack([d1, d1]), d2])
     import casadi as ca
 
+    d2 = (L[2:] - L[:-2]) / (t[2:] - t[:-2])
+    d1 = (L[1] - L[0]) / (t[1] - t[0])
     return ca.vertcat(d1, d1, d2)
 
 

@@ -1,0 +1,226 @@
+"""Switching events read off the reel, and the teacher-forced stage of the global search.
+
+Why. Whether and when the tip stops is decided by the drive pressure crossing its thresholds
+(eq. 19). A small change of a threshold, or of anything that shapes the drive pressure, moves
+every later burst, or adds or removes one: the free-running likelihood is a landscape of narrow
+basins, one per sequence of bursts, and the right one is a sliver of the parameter space. With
+the housing split the drive pressure is not even sensed (the sensor reads the housing, the tip
+is driven by the tube), so the thresholds cannot be read off the pressure record.
+
+How. The data show the switching directly: GROWING ends where the reel decelerates at the stop
+decay rate (L̈ = −α·L̇, eq. 12) or comes to rest, and begins where it accelerates again
+(:func:`find_events`). A *teacher-forced* run switches the tip at those times whatever its
+thresholds say (:class:`~etid.fitting.objective.Schedule`): its likelihood is smooth in the
+source and mechanics, and the switching times are refined as search variables with them
+(:func:`forced_fit`). The thresholds are then what the forced run's drive pressure was at its
+switching times (:func:`thresholds_at_events`, by least squares through the model's own
+threshold law with its taper and crossover lock), and the free-running search starts from
+there.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize
+from scipy.stats import qmc
+
+from etid.constants import SWITCH_FORCE
+from etid.fitting.cmaes import cmaes
+from etid.fitting.objective import THRESHOLDS, ExactObjective, Schedule, search_names
+from etid.fitting.problem import FitProblem
+from etid.model import exact, physics
+
+GO, STOP = "go", "stop"
+STOP_SPEED_M_S = 0.02
+"""The tip is at rest below this reel speed (or a few noise levels, if higher)."""
+DECELERATION_FRACTION = 0.5
+"""A moving tip is STUCK where it decelerates faster than this fraction of the stop decay,
+L̈ < −½·α·L̇ (eq. 12); growing tips decelerate far more slowly (drag, end stop)."""
+MIN_RUN_SAMPLES = 3
+"""Runs of motion or rest shorter than this are noise (a stop seen as a deceleration may be
+as short as one sample: the brief stops of the housing split last 30–40 ms)."""
+STOP_HALF_WIDTH_S = 0.08
+"""How far the forced stage may move a stop from where it was read (a sharp deceleration)."""
+GO_HALF_WIDTH_S = 0.25
+"""… and a start of growth: the speed rises slowly out of the noise of a tip at rest (the
+restart after a full stop is read 0.1–0.15 s late on synthetic trials)."""
+
+
+@dataclass(frozen=True)
+class Events:
+    """Switching events in data time [s]: ``kinds[m]`` is :data:`GO` (STUCK → GROWING) or
+    :data:`STOP`; they alternate, starting with a go."""
+
+    times: np.ndarray
+    kinds: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    def without_last(self) -> Events:
+        return Events(self.times[:-1], self.kinds[:-1])
+
+
+def reel_kinematics(t: np.ndarray, L: np.ndarray, half: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Reel speed and acceleration [m/s, m/s²] at each sample: a quadratic fitted by least
+    squares to the 2·half + 1 samples around it (the samples are unevenly spaced)."""
+    n = len(t)
+    v, a = np.zeros(n), np.zeros(n)
+    for i in range(n):
+        lo, hi = max(0, i - half), min(n, i + half + 1)
+        c = np.polyfit(t[lo:hi] - t[i], L[lo:hi], min(2, hi - lo - 1))
+        v[i] = c[-2] if len(c) > 1 else 0.0
+        a[i] = 2.0 * c[-3] if len(c) > 2 else 0.0
+    return v, a
+
+
+def _runs(b: np.ndarray) -> list[tuple[int, int, bool]]:
+    """(start, end, value) of the runs of equal values of a boolean array."""
+    edges = np.flatnonzero(np.diff(b.astype(int))) + 1
+    starts = np.concatenate([[0], edges])
+    ends = np.concatenate([edges, [len(b)]])
+    return [(int(s), int(e), bool(b[s])) for s, e in zip(starts, ends, strict=True)]
+
+
+def find_events(problem: FitProblem) -> Events:
+    """The switching events of the data (see the module docstring): STUCK where the reel is at
+    rest or decelerates at the stop decay rate, GROWING elsewhere; runs shorter than
+    :data:`MIN_RUN_SAMPLES` are merged into their neighbours (except stops seen as a
+    deceleration). A start is dated where the speed, extrapolated back at its acceleration,
+    was zero; a stop at the last sample before the deceleration."""
+    t, L = problem.t, problem.y["length"]
+    if len(t) < 2 * MIN_RUN_SAMPLES:
+        return Events(np.array([]), ())
+    v, a = reel_kinematics(t, L)
+    d2 = np.diff(L, 2)
+    noise_L = 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / math.sqrt(6.0)
+    v_rest = max(STOP_SPEED_M_S, 3.0 * noise_L / float(np.median(np.diff(t))))
+    alpha = float(problem.base["alpha_stop"])
+    moving = v > v_rest
+    decel = moving & (a < -DECELERATION_FRACTION * alpha * np.maximum(v, 0.0))
+    stuck = ~moving | decel
+    for s, e, val in _runs(stuck):
+        if not val and e - s < MIN_RUN_SAMPLES:
+            stuck[s:e] = True
+    for s, e, val in _runs(stuck):
+        if val and s > 0 and e - s < MIN_RUN_SAMPLES and not decel[s:e].any():
+            stuck[s:e] = False
+    times, kinds = [], []
+    for s, _, val in _runs(stuck):
+        if s == 0:
+            continue
+        if val:
+            if kinds:  # a stop before any start is the noise of the rest at the start
+                times.append(t[s - 1] if decel[s] else t[s])
+                kinds.append(STOP)
+        else:
+            t_go = t[s] - v[s] / max(a[s], 1e-6)
+            times.append(float(np.clip(t_go, t[max(s - 3, 0)], t[s])))
+            kinds.append(GO)
+    return Events(np.array(times, float), tuple(kinds))
+
+
+def forced_objective(
+    problem: FitProblem, start: Mapping[str, float], events: Events, dt: float | None = None
+) -> ExactObjective:
+    """J of teacher-forced runs at the data's events: the free parameters but the thresholds,
+    the start time, and each switching time within :data:`STOP_HALF_WIDTH_S` or
+    :data:`GO_HALF_WIDTH_S` of where it was read."""
+    names = [n for n in search_names(problem) if n not in THRESHOLDS]
+    half = np.array([GO_HALF_WIDTH_S if k == GO else STOP_HALF_WIDTH_S for k in events.kinds])
+    return ExactObjective(problem, start, names, Schedule(events.times, half), dt=dt)
+
+
+def forced_screen(
+    obj: ExactObjective, n_starts: int, maxfevals: int, seed: int
+) -> list[tuple[float, np.ndarray]]:
+    """Short CMA-ES runs of a forced objective from a Latin hypercube of starts (the switching
+    times where they were read, with steps a third of their range); (J, u) of each, best
+    first."""
+    n_par = len(obj.names)
+    n_ev = obj.dim - n_par
+    stds = np.concatenate([np.ones(n_par), np.full(n_ev, 0.3)])
+    U = 0.1 + 0.8 * qmc.LatinHypercube(d=n_par, seed=np.random.default_rng(seed)).random(n_starts)
+    out = []
+    for k, u0 in enumerate(U):
+        out.append(
+            cmaes(obj, np.concatenate([u0, np.full(n_ev, 0.5)]), 0.25, maxfevals, seed + k, stds)
+        )
+    out.sort(key=lambda x: x[0])
+    return out
+
+
+def thresholds_at_events(
+    problem: FitProblem, values: Mapping[str, float], events: Events, dt: float | None = None
+) -> dict[str, float]:
+    """Thresholds from a forced run: its drive pressure at each switching time is the
+    break-away threshold at a go and the stop threshold at a stop, at the length reached
+    (:func:`etid.model.physics.pressure_thresholds`: P₂ = PBA − taper·L, P₁ = PHalt + taper·L,
+    with the crossover lock). Fitted by robust least squares within bounds; a threshold the
+    events do not show keeps its value (the stop threshold, without stops, is set below the
+    drive pressure of the growth). The forced run is simulated at the step ``dt`` (default:
+    the fit's)."""
+    mo = problem.model_options
+    if mo.switching == SWITCH_FORCE or len(events) == 0:
+        return {}
+    dt = float(dt or problem.options.dt_exact_s)
+    p = problem.model_vector(values)
+    t_start = float(values.get("t_start", 0.0))
+    toggles = np.clip(np.rint((events.times - t_start) / dt), 1, None).astype(np.int64)
+    samples = np.clip(np.rint((problem.t - t_start) / dt), 0, None).astype(np.int64)
+    rec = np.concatenate([toggles - 1, samples])
+    order = np.argsort(rec, kind="stable")
+    rows = np.empty((len(rec), exact.N_COLUMNS))
+    n = int(max(rec.max(), toggles.max())) + 2
+    rows[order] = exact.run_batch(p[None], mo, dt, n, rec[order][None], toggles[None])[0]
+    P_drive, L = rows[: len(toggles), exact.C_P2], rows[: len(toggles), exact.C_L]
+    is_go = np.array([k == "go" for k in events.kinds])
+    free = [n for n in THRESHOLDS if n in problem.free]
+    out = {n: float(values.get(n, problem.base[n])) for n in THRESHOLDS}
+    if is_go.all():
+        free = [n for n in free if n != "PHalt_dyn"]  # no stop: the stop threshold is unseen
+    if len(events) < 3:
+        free = [n for n in free if n != "threshold_taper"]
+    if not free:
+        return {}
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        th = dict(out)
+        th.update(zip(free, x, strict=True))
+        r = []
+        for P, LL, go in zip(P_drive, L, is_go, strict=True):
+            ba, st = physics.pressure_thresholds(
+                LL,
+                mo.L0_m,
+                th["PBA_static"],
+                th["PHalt_dyn"],
+                th["threshold_taper"],
+                mo.threshold_lock_fraction,
+            )
+            r.append((ba if go else st) - P)
+        return np.array(r)
+
+    lo = np.array([problem.bounds(n)[0] for n in free])
+    hi = np.array([problem.bounds(n)[1] for n in free])
+    x0 = np.clip([out[n] for n in free], lo, hi)
+    if "PBA_static" in free:
+        x0[free.index("PBA_static")] = np.clip(np.max(P_drive[is_go]), lo[0], hi[0])
+    if "PHalt_dyn" in free:
+        i = free.index("PHalt_dyn")
+        x0[i] = np.clip(np.min(P_drive[~is_go]), lo[i], hi[i])
+    sol = optimize.least_squares(
+        residual, x0, bounds=(lo, hi), loss="soft_l1", f_scale=physics.SCALE_PRESSURE_PA
+    )
+    out.update(zip(free, (float(x) for x in sol.x), strict=True))
+    if is_go.all() and "PHalt_dyn" in problem.free:
+        growing = rows[len(toggles) :, exact.C_MODE] < 2
+        if growing.any():
+            below = float(np.min(rows[len(toggles) :, exact.C_P2][growing])) - 1000.0
+            out["PHalt_dyn"] = min(out["PHalt_dyn"], below)
+    gap = problem.options.min_threshold_gap_Pa
+    out["PHalt_dyn"] = min(out["PHalt_dyn"], out["PBA_static"] - gap)
+    return {n: float(np.clip(out[n], *problem.bounds(n))) for n in THRESHOLDS if n in problem.free}

@@ -1,0 +1,94 @@
+"""Switching events read off the reel, and the teacher-forced (scheduled) exact simulator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from etid.data import read_recording
+from etid.fitting import events as ev
+from etid.fitting.objective import ExactObjective, Schedule
+from etid.fitting.options import FitOptions
+from etid.fitting.problem import FitProblem, base_parameter_set
+from etid.model import exact
+from etid.model.options import preset
+from etid.parameter_sets import parameter_set
+from etid.synthetic import SyntheticSpec, truth_values, write_trial
+
+T_START = -0.08
+HOUSING_TRUTH = {  # two compartments, housing split: nine switching events in 4 s
+    "Tau_coulomb": 12e-3,
+    "Psource": 118.5e3,
+    "PBA_static": 113e3,
+    "PHalt_dyn": 110e3,
+    "Kdrag": 1.5,
+    "K2drag": 1.0,
+    "Rsource": 1.1e8,
+    "ET_Res_ratio": 0.45,
+}
+CASES = {
+    "one-compartment": (dict(compartments=1, initial_moles_exclude_supply_line=False), {}),
+    "housing-split": (dict(compartments=2, split="housing"), HOUSING_TRUTH),
+}
+
+
+@pytest.fixture(scope="module", params=sorted(CASES))
+def synthetic(request, tmp_path_factory):
+    """(problem, truth values, true switching steps at the fit's step) of a synthetic trial."""
+    overrides, values = CASES[request.param]
+    mo = preset("evtmod", **overrides)
+    truth = parameter_set("demo").with_values(name="truth", **values)
+    nuisance = {"flow_gain": 0.1, "P_offset": 250.0, "L_offset": -0.05, "t_start": T_START}
+    spec = SyntheticSpec(truth, mo, duration_s=4.0, seed=3, nuisance=nuisance)
+    files = write_trial(spec, tmp_path_factory.mktemp(request.param) / "syn")
+    trial = read_recording(files.csv, rig=files.rig)
+    problem = FitProblem(trial, FitOptions(), mo, base_parameter_set(trial, mo))
+    dt = problem.options.dt_exact_s
+    n = problem.n_steps(T_START)
+    rows = exact.run(truth.model_vector(), mo, dt, n, np.arange(n))
+    growing = rows[:, exact.C_MODE] < 2
+    switches = np.flatnonzero(np.diff(growing.astype(int))) + 1
+    assert growing[switches[0]], "the tip starts STUCK and first starts to grow"
+    return problem, truth_values(files.truth), switches
+
+
+def test_events_found_near_the_true_switching_times(synthetic):
+    problem, _, switches = synthetic
+    true_times = switches * problem.options.dt_exact_s + T_START
+    found = ev.find_events(problem)
+    assert len(switches) >= 5  # at least three bursts
+    assert found.kinds == tuple(ev.GO if m % 2 == 0 else ev.STOP for m in range(len(switches)))
+    err = found.times - true_times
+    is_stop = np.array([k == ev.STOP for k in found.kinds])
+    # a stop is a sharp deceleration (read within a sample or two); a start of growth rises
+    # slowly out of the noise of a tip at rest and is read up to ~0.15 s late (the housing
+    # split's restarts), well inside the window the forced stage refines it in
+    assert np.max(np.abs(err[is_stop])) < 0.03, err
+    assert np.max(np.abs(err[~is_stop])) < 0.2 < ev.GO_HALF_WIDTH_S, err
+    assert np.median(np.abs(err)) < 0.02, err
+
+
+def test_forced_run_with_the_true_schedule_is_the_free_run(synthetic):
+    problem, truth, switches = synthetic
+    dt, mo = problem.options.dt_exact_s, problem.model_options
+    p = problem.model_vector(truth)
+    n = int(switches[-1]) + 400
+    steps = np.arange(n)
+    free = exact.run_batch(p[None], mo, dt, n, steps)[0]
+    forced = exact.run_batch(p[None], mo, dt, n, steps, switches[None])[0]
+    np.testing.assert_array_equal(forced[:, exact.C_MODE], free[:, exact.C_MODE])
+    np.testing.assert_allclose(forced, free, rtol=0, atol=1e-12)
+    # the schedule is obeyed: one step late, every switch moves and the tip's length with it
+    late = exact.run_batch(p[None], mo, dt, n, steps, switches[None] + 1)[0]
+    assert np.sum(late[:, exact.C_MODE] != free[:, exact.C_MODE]) == len(switches)
+    assert np.max(np.abs(late[:, exact.C_L] - free[:, exact.C_L])) > 1e-6
+
+
+def test_forced_objective_at_the_true_schedule_scores_the_free_run(synthetic):
+    problem, truth, switches = synthetic
+    times = switches * problem.options.dt_exact_s + T_START
+    J_free = ExactObjective(problem, truth, names=[])(np.zeros(0))
+    J_forced = ExactObjective(problem, truth, names=[], schedule=Schedule(times))(np.zeros(0))
+    J_late = ExactObjective(problem, truth, names=[], schedule=Schedule(times + 0.02))(np.zeros(0))
+    assert J_forced == pytest.approx(J_free, abs=1e-9)
+    assert J_late > J_free + 0.05

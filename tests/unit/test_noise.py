@@ -1,0 +1,67 @@
+"""The data's own noise level, a fit's residuals against it, and the search's verdict."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from etid.data import read_recording
+from etid.fitting import optimum
+from etid.fitting.noise import data_noise, noise_level, noise_ratios
+from etid.fitting.options import FitOptions
+from etid.fitting.problem import FitProblem, base_parameter_set
+from etid.model.options import preset
+from etid.parameter_sets import parameter_set
+from etid.synthetic import SyntheticSpec, truth_values, write_trial
+
+
+def test_noise_level_is_the_white_noise_under_a_slow_signal():
+    rng = np.random.default_rng(5)
+    t = np.linspace(0.0, 5.0, 5000)
+    sigma = 0.3
+    y = 40.0 * np.sin(2 * np.pi * 0.2 * t) + sigma * rng.standard_normal(len(t))
+    assert noise_level(y) == pytest.approx(sigma, rel=0.05)
+    assert noise_level(y, floor_fraction=0.02) == pytest.approx(0.02 * np.ptp(y))
+
+
+def test_residuals_at_the_truth_are_closer_to_the_noise_than_elsewhere(tmp_path):
+    mo = preset("evtmod", compartments=1, initial_moles_exclude_supply_line=False)
+    nuisance = {"flow_gain": 0.1, "P_offset": 250.0, "L_offset": -0.05, "t_start": -0.08}
+    spec = SyntheticSpec(parameter_set("demo"), mo, duration_s=3.0, seed=4, nuisance=nuisance)
+    files = write_trial(spec, tmp_path / "syn")
+    trial = read_recording(files.csv, rig=files.rig)
+    problem = FitProblem(trial, FitOptions(), mo, base_parameter_set(trial, mo))
+    truth = truth_values(files.truth)
+    noise = data_noise(problem)
+    assert set(noise) == set(problem.fitted_signals())
+    at_truth = noise_ratios(problem, truth)
+    off = noise_ratios(problem, {**truth, "Psource": 1.05 * truth["Psource"]})
+    assert all(np.isfinite(v) and v > 0.5 for v in at_truth.values()), at_truth
+    assert off["pressure"] > 2.0 * at_truth["pressure"], (at_truth, off)
+
+
+def _result(Js: list[float]) -> optimum.SearchResult:
+    runs = [optimum.RunResult(J, {}, J + 5.0, 100, 1.0) for J in Js]
+    best = min(Js)
+    return optimum.SearchResult(
+        J=best,
+        values={},
+        runs=runs,
+        n_agree=optimum._n_agree(runs, best),
+        events=3,
+        nfev=100 * len(Js),
+        wall_time_s=1.0,
+    )
+
+
+def test_verdict_reached_only_when_two_runs_agree():
+    agree = _result([-20.0, -20.0 + 0.5 * optimum.AGREE_TOL, -15.0])
+    alone = _result([-20.0, -20.0 + 2.0 * optimum.AGREE_TOL, -15.0])
+    assert agree.reached and agree.n_agree == 2
+    assert not alone.reached and alone.n_agree == 1
+    ratios = {"pressure": 1.5, "flow": 8.0}
+    text = optimum.verdict_text(agree, ratios)
+    assert text.startswith("optimum reached: 2 of 3")
+    assert "above 3× the noise: flow" in text and "pressure 1.5×" in text
+    assert optimum.verdict_text(alone, ratios).startswith("optimum NOT confirmed: 1 of 3")
+    assert "every signal within" in optimum.verdict_text(agree, {"pressure": 1.5})
