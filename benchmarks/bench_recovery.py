@@ -163,8 +163,8 @@ def fit_one(job: dict) -> dict:
     ]
     fits = stem.parent / f"fits_{job['tag']}"
 
-    def saved_fit() -> Path:  # fits with non-default options go to a folder of their own
-        found = sorted(fits.rglob(f"{stem.name}.json"), key=lambda p: p.stat().st_mtime)
+    def saved_fit() -> Path:  # in a folder of the fit options, named after the data's hash
+        found = sorted(fits.rglob(f"*{stem.name}*.json"), key=lambda p: p.stat().st_mtime)
         return found[-1] if found else fits / f"{stem.name}.json"
 
     if job.get("rescore"):

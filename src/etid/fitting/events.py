@@ -154,6 +154,28 @@ def forced_screen(
     return out
 
 
+def forced_refine(
+    obj: ExactObjective, u0: np.ndarray, maxfevals: int, seed: int, rounds: int = 1
+) -> tuple[float, np.ndarray]:
+    """A forced fit continued from a start: CMA-ES on everything, then ``rounds`` of the
+    switching times alone (the parameters held: a start whose times were misread, e.g. a
+    brief stop merged with the restart after it, otherwise drags the mechanics along) followed
+    by everything again; (best J, best u)."""
+    J, u = cmaes(obj, u0, 0.05, maxfevals, seed)
+    n_par = len(obj.names)
+    if obj.schedule is None or obj.schedule.half is None:
+        return J, u
+    for r in range(rounds):
+        times_only = ExactObjective(
+            obj.problem, obj.values(u), [], Schedule(obj.schedule.times, obj.schedule.half), obj.dt
+        )
+        _, ut = cmaes(times_only, u[n_par:], 0.1, maxfevals // 3, seed + 101 * (r + 1))
+        Jr, ur = cmaes(obj, np.concatenate([u[:n_par], ut]), 0.05, maxfevals // 2, seed + 7 * r)
+        if Jr < J:
+            J, u = Jr, ur
+    return J, u
+
+
 def thresholds_at_events(
     problem: FitProblem, values: Mapping[str, float], events: Events, dt: float | None = None
 ) -> dict[str, float]:

@@ -5,7 +5,9 @@ search, from its own random seed:
 
 1. **Teacher-forced fit** (:mod:`etid.fitting.events`): the tip is switched at the switching
    times read off the reel, and the source, mechanics, start time and the switching times
-   themselves are fitted by CMA-ES (the ``cma`` package) from a Latin hypercube of starts. The
+   themselves are fitted by CMA-ES (the ``cma`` package) from a Latin hypercube of starts, the
+   best few distinct ones continued (alternating with the switching times alone,
+   :func:`etid.fitting.events.forced_refine`) before the runs' starts are chosen. The
    forced likelihood has no thresholds, so none of the free-running likelihood's narrow
    basins (one per sequence of bursts).
 2. **Thresholds** from the forced run's drive pressure at its switching times, then searched
@@ -103,6 +105,7 @@ class SearchResult:
 
 DEFAULT_BUDGET = {
     "screen_starts": 12,
+    "refined_starts": 4,
     "screen_fevals": 800,
     "forced_fevals": 5000,
     "unseen_fevals": 800,
@@ -121,6 +124,8 @@ class _Start:
     u: np.ndarray
     obj: ExactObjective
     events: ev.Events | None
+    refined: bool = False
+    """Whether the forced fit was already continued from it (:func:`ev.forced_refine`)."""
 
 
 def _starts(
@@ -135,10 +140,18 @@ def _starts(
     out: list[_Start] = []
     for k, e in enumerate(variants):
         obj = ev.forced_objective(problem, start, e, COARSE_DT_S)
-        for J, u in ev.forced_screen(
-            obj, budget["screen_starts"], budget["screen_fevals"], seed + 1000 * k
-        ):
-            out.append(_Start(J, u, obj, e))
+        screened = [
+            _Start(J, u, obj, e)
+            for J, u in ev.forced_screen(
+                obj, budget["screen_starts"], budget["screen_fevals"], seed + 1000 * k
+            )
+        ]
+        # the best screened starts are continued before the runs are chosen: the screen's
+        # ranking is a poor guide to where a forced fit ends (different mechanics basins)
+        for i, s in enumerate(_distinct(screened, budget["refined_starts"])):
+            J, u = ev.forced_refine(obj, s.u, budget["forced_fevals"], seed + 1000 * k + 31 * i)
+            out.append(_Start(J, u, obj, e, refined=True))
+        out.extend(screened)
     if not variants:
         obj = ExactObjective(problem, start, dt=COARSE_DT_S)
         n = budget["free_screen"]
@@ -173,7 +186,10 @@ def one_run(
     stages = {"screen": s.J}
     n0 = s.obj.nfev
     if s.events is not None:
-        Jf, uf = cmaes(s.obj, s.u, 0.05, budget["forced_fevals"], seed)
+        if s.refined:
+            Jf, uf = s.J, s.u
+        else:
+            Jf, uf = ev.forced_refine(s.obj, s.u, budget["forced_fevals"], seed)
         forced = s.obj.values(uf)
         times = s.obj.event_times(uf)
         stages["forced"] = Jf
