@@ -158,6 +158,12 @@ def link_flow(P_C1, P_C2, R_link):
     return (P_C1 - P_C2) / R_link
 
 
+def leak_flow(P, P_atm, G_leak):
+    """Linear leak out of the housing, G·(P − Patm) [m³/s] (measured in the fixed-volume fills,
+    G ≈ 1.2·10⁻⁹ m³/(s·Pa), docs/notes/fills.md); G = 0: no leak."""
+    return G_leak * (P - P_atm)
+
+
 def molar_rate(flow, moles_per_m3):
     """Molar flow Ṅ = flow·ρ_n [mol/s] (eq. 15)."""
     return flow * moles_per_m3
@@ -379,13 +385,16 @@ def algebra(t, L, L_dot, theta, theta_dot, N1, N2, V_et, p, o, L_tab, R_tab):
     P_source = p[PARAM.Psource]
     f_s = source_flow(P_source, P1, R_c1)
     n_per_m3 = p[PARAM.moles_per_m3]
+    # the leak leaves the housing, i.e. the sensed compartment (C2 in the supply-line split)
+    f_leak = leak_flow(P_sensor, P_atm, p[PARAM.G_leak])
     if two:
         f_T = link_flow(P1, P2, R_link)
-        N1_dot = molar_rate(f_s - f_T, n_per_m3)
-        N2_dot = molar_rate(f_T, n_per_m3)
+        leak_1 = 0.0 * f_leak if supply_line else f_leak
+        N1_dot = molar_rate(f_s - f_T - leak_1, n_per_m3)
+        N2_dot = molar_rate(f_T - (f_leak - leak_1), n_per_m3)
     else:
         f_T = 0.0 * f_s
-        N1_dot = molar_rate(f_s, n_per_m3)
+        N1_dot = molar_rate(f_s - f_leak, n_per_m3)
         N2_dot = 0.0 * f_s
 
     tau, J = p[PARAM.Tau_coulomb], p[PARAM.J]

@@ -200,6 +200,19 @@ _PARAMETERS: tuple[Parameter, ...] = (
         "force thresholds converge by ½·dF1dL·L each (eq. 20)",
         "reference-fits",
     ),
+    _p(
+        "G_leak",
+        "G",
+        "m³/(s·Pa)",
+        ROLE_KNOWN,
+        0.0,
+        "linear leak out of the housing, G·(P − Patm) (0 = off; physical domain G ≥ 0; the "
+        "July fills measured ≈ 1.2e-9, docs/notes/fills.md)",
+        "candidate effect `leak` (etid.diagnose); fixed-volume fills",
+        bounds=(0.0, 5e-9),
+        wide_bounds=(0.0, 3e-8),
+        typical=1e-9,
+    ),
     # ---- free: Table 1 ----------------------------------------------------------------------
     _p(
         "Lmax",
