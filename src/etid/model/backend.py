@@ -1,9 +1,10 @@
 """Bind the physics (:mod:`etid.model.physics`) to a backend's switching primitives.
 
-The physics module is written once against four primitives (``ramp``, ``step``, ``smax``,
-``interp``). :func:`bind` makes fresh function objects from the *same code objects* whose
-globals see the backend's primitives and each other's rebound versions, optionally wrapped
-(``numba.njit`` for the exact simulator). No equation is duplicated.
+The physics module is written once against four switching primitives (``ramp``, ``step``,
+``smax``, ``interp``) and two elementary functions (``exp``, ``sin``). :func:`bind` makes
+fresh function objects from the *same code objects* whose globals see the backend's
+primitives and each other's rebound versions, optionally wrapped (``numba.njit`` for the
+exact simulator). No equation is duplicated.
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ from typing import Any
 
 from etid.model import physics
 
-PRIMITIVES = ("ramp", "step", "smax", "interp")
+PRIMITIVES = ("ramp", "step", "smax", "interp", "exp", "sin")
+"""The switching primitives and the elementary functions each backend provides."""
 
 
 def physics_functions() -> dict[str, types.FunctionType]:

@@ -122,6 +122,7 @@ def _run(p_array, o, L_tab, R_tab, dt, n_steps, rec_steps, out):
     p = to_fixed_tuple(p_array, N_PARAMETERS)
     two = o.compartments == 2
     r, R0, L_max = p[ph.PARAM.rReel], p[ph.PARAM.ET_radius], p[ph.PARAM.Lmax]
+    slope = p[ph.PARAM.radius_slope_per_m]
     payout = o.payout_ratio
     frozen = o.reel_frozen_when_stuck
     reference_table = o.transition_table == ph.CODE_REFERENCE_TABLE
@@ -220,7 +221,7 @@ def _run(p_array, o, L_tab, R_tab, dt, n_steps, rec_steps, out):
             N2 = N2 + a.N2_dot * dt
         dL = L_new - L
         if dL > 0.0:  # eq. 23, with R at the new length as in the reference
-            R_new = ph.radius(L_new, R0, L_max, o.radius_profile, L_tab, R_tab)
+            R_new = ph.tube_radius(L_new, R0, L_max, o.radius_profile, L_tab, R_tab, slope)
             V_et = V_et + ph.tube_volume_rate(ph.area(R_new), dL)
         L = L_new
         x_prev = a.x_switch

@@ -112,6 +112,10 @@ class ModelOptions:
     ET_Res_per_m·L`` C1→C2."""
     initial_moles_exclude_supply_line: bool = True
     """Reference quirk: one-compartment initial moles for Vhousing + tube only (P(0) ≈ 92 kPa)."""
+    supply_dynamics: bool = False
+    """The supply pressure varies in time: it rises from Patm with time constant
+    ``supply_ramp_s`` (and a disturbance ``supply_sine_Pa`` at ``supply_sine_hz``); off: the
+    constant Thevenin source of eq. 14. The smooth model then carries time as a state."""
 
     def __post_init__(self) -> None:
         if self.compartments not in (1, 2):

@@ -11,6 +11,7 @@ switching primitives, each told the scale of its argument:
 ``step(x, scale)``       1 if x ≥ 0 else 0         (exact)  | logistic  (smooth)
 ``smax(a, b, scale)``    max(a, b)                 (exact)  | log-sum-exp (smooth)
 ``interp(x, xs, ys)``    piecewise-linear table    (both; a B-spline in the smooth model)
+``exp(x)``, ``sin(x)``   elementary functions      (math | CasADi: the same function)
 
 The primitives defined below are the exact ones; :func:`etid.model.backend.bind` rebinds
 them (and the functions calling them) for each backend, so nothing here is copied.
@@ -25,6 +26,7 @@ Units: SI throughout (m, s, Pa absolute unless named gauge, m³, mol, N, kg).
 
 from __future__ import annotations
 
+import math
 from collections import namedtuple
 from math import pi
 
@@ -100,6 +102,16 @@ def interp(x, xs, ys):
     return ys[i] + w * (ys[i + 1] - ys[i])
 
 
+def exp(x):
+    """eˣ (an elementary function the backends provide: math here, CasADi in the smooth model)."""
+    return math.exp(x)
+
+
+def sin(x):
+    """sin x (an elementary function the backends provide)."""
+    return math.sin(x)
+
+
 # ---- geometry ---------------------------------------------------------------------------------
 def radius(L, R0, Lmax, profile, L_table, R_table):
     """Tube radius R(L) [m] of a profile (seed §6.1; profiles of the reference code).
@@ -118,6 +130,12 @@ def radius(L, R0, Lmax, profile, L_table, R_table):
     if profile == PROFILE_TABLE:
         return interp(L, L_table, R_table)
     return R0
+
+
+def tube_radius(L, R0, Lmax, profile, L_table, R_table, slope_per_m):
+    """R(L)·(1 + κ·L) [m]: the profile's radius (:func:`radius`) with a linear taper κ [1/m]
+    along the tube (candidate effect ``radius_profile``; κ = 0: the profile as it is)."""
+    return radius(L, R0, Lmax, profile, L_table, R_table) * (1.0 + slope_per_m * L)
 
 
 def area(R):
@@ -148,6 +166,15 @@ def moles(P, RT, V):
     return P * V / RT
 
 
+def supply_pressure(P_source, P_atm, t, ramp_s, sine_Pa, sine_hz):
+    """Supply pressure at model time t [Pa abs] when it varies (option ``supply_dynamics``):
+    the regulator ramps from Patm towards Psource with time constant τ (valve and regulator
+    start, candidate effect ``supply_ramp``), plus a sinusoidal disturbance A·sin(2πft) (used
+    to test the diagnosis with an effect outside its library)."""
+    rise = 1.0 - exp(-t / (ramp_s + 1e-12))
+    return P_atm + (P_source - P_atm) * rise + sine_Pa * sin(2.0 * pi * sine_hz * t)
+
+
 def source_flow(P_source, P_C1, R_C1):
     """Thevenin source flow into compartment 1 [m³/s] (eqs. 14, 30)."""
     return (P_source - P_C1) / R_C1
@@ -169,6 +196,14 @@ def molar_rate(flow, moles_per_m3):
     return flow * moles_per_m3
 
 
+def polytropic_rate(N_dot, n, P, V_dot, RT):
+    """Rate of the pressure-equivalent moles Ñ = P·V/RT of a compartment whose gas is
+    compressed polytropically, P·Vⁿ = const (candidate effect ``polytropic_gas``):
+    dÑ/dt = n·Ṅ − (n − 1)·P·V̇/RT [mol/s], from dP/dt = (n/V)(RT·Ṅ − P·V̇). n = 1: isothermal
+    (eqs. 5, 15), Ñ = N; n = 1.4: adiabatic air."""
+    return n * N_dot - (n - 1.0) * P * V_dot / RT
+
+
 def resistances(R_source, ratio, R_per_m, L, two_compartments, split):
     """(R source→C1, R C1→C2) [Pa·s/m³].
 
@@ -188,6 +223,14 @@ def eversion_force(P_drive, P_atm, A, gauge):
     P gauge (reference) or absolute (seed)."""
     P = P_drive - P_atm if gauge else P_drive
     return ramp(0.5 * P * A, SCALE_FORCE_N)
+
+
+def friction_torque(tau_coulomb, tau_static_excess, L_dot, v_stribeck):
+    """Brake torque with static friction, τ_c + Δτ_s/(1 + (L̇/v_s)²) [N·m]: the break-away
+    torque τ_c + Δτ_s at rest falls to the Coulomb torque as the tube moves (a Stribeck curve
+    in rational form; candidate effect ``static_friction``). Δτ_s = 0: Coulomb only (eq. 7)."""
+    u = L_dot / v_stribeck
+    return tau_coulomb + tau_static_excess / (1.0 + u * u)
 
 
 def brake_force(tau_coulomb, r_reel):
@@ -357,7 +400,15 @@ def algebra(t, L, L_dot, theta, theta_dot, N1, N2, V_et, p, o, L_tab, R_tab):
         P2 = P1
         P_drive = P1
         P_sensor = P1
-    R = radius(L, p[PARAM.ET_radius], p[PARAM.Lmax], o.radius_profile, L_tab, R_tab)
+    R = tube_radius(
+        L,
+        p[PARAM.ET_radius],
+        p[PARAM.Lmax],
+        o.radius_profile,
+        L_tab,
+        R_tab,
+        p[PARAM.radius_slope_per_m],
+    )
     A = area(R)
     F_ever = eversion_force(P_drive, P_atm, A, o.gauge_drive)
 
@@ -383,7 +434,17 @@ def algebra(t, L, L_dot, theta, theta_dot, N1, N2, V_et, p, o, L_tab, R_tab):
         p[PARAM.Rsource], p[PARAM.ET_Res_ratio], p[PARAM.ET_Res_per_m], L, two, o.resistance_split
     )
     P_source = p[PARAM.Psource]
-    f_s = source_flow(P_source, P1, R_c1)
+    P_supply = P_source
+    if o.supply_dynamics:
+        P_supply = supply_pressure(
+            P_source,
+            P_atm,
+            t,
+            p[PARAM.supply_ramp_s],
+            p[PARAM.supply_sine_Pa],
+            p[PARAM.supply_sine_hz],
+        )
+    f_s = source_flow(P_supply, P1, R_c1)
     n_per_m3 = p[PARAM.moles_per_m3]
     # the leak leaves the housing, i.e. the sensed compartment (C2 in the supply-line split)
     f_leak = leak_flow(P_sensor, P_atm, p[PARAM.G_leak])
@@ -396,10 +457,19 @@ def algebra(t, L, L_dot, theta, theta_dot, N1, N2, V_et, p, o, L_tab, R_tab):
         f_T = 0.0 * f_s
         N1_dot = molar_rate(f_s - f_leak, n_per_m3)
         N2_dot = 0.0 * f_s
+    # polytropic compression (n = 1: isothermal); the tube grows in the last compartment
+    n_poly = p[PARAM.polytropic_n]
+    V_dot = tube_volume_rate(A, L_dot)
+    if two:
+        N1_dot = polytropic_rate(N1_dot, n_poly, P1, 0.0 * V_dot, RT)
+        N2_dot = polytropic_rate(N2_dot, n_poly, P2, V_dot, RT)
+    else:
+        N1_dot = polytropic_rate(N1_dot, n_poly, P1, V_dot, RT)
 
     tau, J = p[PARAM.Tau_coulomb], p[PARAM.J]
     K1, K2 = p[PARAM.Kdrag], p[PARAM.K2drag]
-    F_brake = brake_force(tau, r)
+    tau_brake = friction_torque(tau, p[PARAM.Tau_static_excess], L_dot, p[PARAM.stribeck_speed_m_s])
+    F_brake = brake_force(tau_brake, r)
     F_end = end_stop_force(
         L, p[PARAM.Lmax], o.end_stop_exponent, P_source, P_atm, A, o.end_stop_half_gauge
     )
@@ -454,7 +524,15 @@ def initial_state(p, o, L_tab, R_tab):
     supply line: P(0) ≈ 92 kPa.
     """
     P_atm, RT, V_h = p[PARAM.Patm], p[PARAM.RT], p[PARAM.Vhousing]
-    R0 = radius(0.0, p[PARAM.ET_radius], p[PARAM.Lmax], o.radius_profile, L_tab, R_tab)
+    R0 = tube_radius(
+        0.0,
+        p[PARAM.ET_radius],
+        p[PARAM.Lmax],
+        o.radius_profile,
+        L_tab,
+        R_tab,
+        p[PARAM.radius_slope_per_m],
+    )
     V_et = o.L0_m * area(R0)
     V1, V2 = compartment_volumes(V_h, V_et, p[PARAM.Vsupply_fraction], o.split == CODE_SUPPLY_LINE)
     if o.compartments == 2:

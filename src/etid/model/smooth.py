@@ -60,7 +60,14 @@ def smooth_primitives(smoothing: float) -> dict:
         f = ca.interpolant("R_table", "linear", [np.asarray(xs, float)], np.asarray(ys, float))
         return f(x)
 
-    return {"ramp": ramp, "step": step, "smax": smax, "interp": interp}
+    return {
+        "ramp": ramp,
+        "step": step,
+        "smax": smax,
+        "interp": interp,
+        "exp": ca.exp,
+        "sin": ca.sin,
+    }
 
 
 @dataclass(frozen=True)
@@ -88,6 +95,8 @@ class SmoothModel:
         names = ["L", "L_dot", "N1"] + (["N2"] if two else []) + ["V_et", "g"]
         if not options.reel_frozen_when_stuck:
             names += ["theta", "theta_dot"]
+        if options.supply_dynamics:
+            names += ["t"]  # model time, for a supply pressure that varies
         self.state_names = tuple(names)
         self.nx = len(names)
         self.np = len(MODEL_NAMES)
@@ -106,9 +115,8 @@ class SmoothModel:
         theta = s["theta"] if reel else 0.0 * L
         theta_dot = s["theta_dot"] if reel else 0.0 * L
         N2 = s["N2"] if o.compartments == 2 else 0.0 * L
-        a = ph.algebra(
-            0.0, L, L_dot, theta, theta_dot, s["N1"], N2, s["V_et"], p, enc, L_tab, R_tab
-        )
+        t = s["t"] if o.supply_dynamics else 0.0
+        a = ph.algebra(t, L, L_dot, theta, theta_dot, s["N1"], N2, s["V_et"], p, enc, L_tab, R_tab)
         up = ph.step(a.x_switch - a.x_breakaway, a.switch_scale)
         down = ph.step(a.x_stuck - a.x_switch, a.switch_scale)
         if reel:
@@ -142,6 +150,7 @@ class SmoothModel:
             "g": g_dot,
             "N1": alg["N1_dot"],
             "N2": alg["N2_dot"],
+            "t": 1.0 + 0.0 * g,
         }
         if not o.reel_frozen_when_stuck:
             locked = g * (1.0 - alg["slack"])
@@ -171,6 +180,7 @@ class SmoothModel:
             "theta_dot": theta_dot,
             "N1": N1,
             "N2": N2,
+            "t": 0.0,
         }
         return ca.vertcat(*[vals[n] for n in self.state_names])
 

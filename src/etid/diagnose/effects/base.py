@@ -1,0 +1,66 @@
+"""What a candidate effect is: a nested extension of the baseline model, as data.
+
+An :class:`Effect` names the registry parameters it frees (each with its diagnosis bounds, the
+starts of a refit and the range of a plausible true magnitude), the model options it switches
+(:class:`~etid.model.options.ModelOptions` fields, which reach both simulators), the baseline
+parameters it takes over, and the signature it predicts in words. Its "off" values are the
+registry's defaults (or the rig's known value), which give back the baseline exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Free:
+    """A parameter an effect frees.
+
+    ``bounds`` of the refit (wide: a Table 1 bound is not a model gap); ``starts`` of the
+    refit (physical values; None: the off value); ``plausible`` the range a true magnitude is
+    drawn from in the benchmark (log-uniform with ``log``); ``relative``: bounds, starts and
+    plausible range are multiples of the off value (for a known rig value such as J)."""
+
+    name: str
+    bounds: tuple[float, float]
+    starts: tuple[float, ...]
+    plausible: tuple[float, float]
+    log: bool = False
+    relative: bool = False
+    plausible_alt: tuple[float, float] | None = None
+    """A second plausible range (e.g. gains below and above 1); the benchmark picks either."""
+
+
+@dataclass(frozen=True)
+class Effect:
+    """One candidate effect (a stable ``id``; see the module docstring)."""
+
+    id: str
+    title: str
+    signature: str
+    """What it predicts the residual looks like, in words."""
+    signals: tuple[str, ...]
+    """The signals it acts on first (pressure, flow, length)."""
+    frees: tuple[Free, ...] = ()
+    options: tuple[tuple[str, Any], ...] = ()
+    """Model options switched on with the effect."""
+    replaces: tuple[str, ...] = ()
+    """Baseline free parameters the effect makes irrelevant (no longer fitted)."""
+    fixed: tuple[tuple[str, float], ...] = ()
+    """Values set with the effect (held, not fitted)."""
+    aliases: tuple[str, ...] = ()
+    """Effects with the same signature at the baseline (not told apart by the data)."""
+    benchmark: bool = True
+    """Drawn as a withheld effect in ``etid diagnose --benchmark``."""
+    source: str = ""
+    """Where the effect comes from (seed equation, the reference code, the fills)."""
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.frees)
+
+    @property
+    def n_extra(self) -> int:
+        """Extra parameters against the baseline (those freed less those replaced)."""
+        return len(self.frees) - len(self.replaces)
