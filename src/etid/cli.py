@@ -452,6 +452,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--markdown", action="store_true")
     _common(s)
     s.set_defaults(func=cmd_joint)
+
+    from etid.diagnose.cli import add_parser as add_diagnose
+    from etid.report.figures.diagnose import diagnose_figure
+
+    add_diagnose(sub, figure=diagnose_figure)
     return p
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
+import pandas as pd
+
 from etid.fitting.result import SavedResult
 
 SCHEMA = "etid.diagnose"
@@ -54,6 +56,9 @@ class DiagnoseResult(SavedResult):
     version: dict[str, Any]
     created: str
     benchmark: dict[str, Any] = field(default_factory=dict)
+    frames: dict[str, pd.DataFrame] = field(default_factory=dict)
+    """Per-sample residuals of the baseline and the final model (t, L, phase, mode, fitted,
+    each signal's data, model and residual, SI units)."""
 
     def summary(self) -> dict[str, Any]:
         """The issue's machine schema (``etid diagnose --json``)."""

@@ -16,15 +16,17 @@
 from __future__ import annotations
 
 import os
+import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, replace
 from datetime import UTC, datetime
 from multiprocessing import get_context
 from typing import Any
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from etid._io import code_version
 from etid.constants import DEMO_TRIAL, KIND_EVERSION, PA_PER_PSI
@@ -71,6 +73,8 @@ class Settings:
     max_rounds: int = 3
     n_global: int = 3
     """Leading candidates of each round refitted globally (differential evolution)."""
+    progress_bar: bool = False
+    """A bar of the candidate refits on stderr."""
     transfer: bool = True
     """Score the leading candidates on a held-out trial of the same tube (real trials)."""
 
@@ -241,9 +245,28 @@ def _refit_job(args: tuple) -> tuple[str, dict[str, float], float]:
 def _refit_all(
     jobs: list[tuple], settings: Settings, pool: ProcessPoolExecutor | None
 ) -> dict[str, dict[str, float]]:
+    """Run refit jobs (in the pool when there is one), with a progress bar on stderr."""
+    out: dict[str, dict[str, float]] = {}
+    bar = tqdm(
+        total=len(jobs),
+        desc="candidates",
+        unit="fit",
+        file=sys.stderr,
+        disable=not settings.progress_bar,
+        leave=False,
+    )
     if pool is None:
-        return {r[0]: r[1] for r in map(_refit_job, jobs)}
-    return {r[0]: r[1] for r in pool.map(_refit_job, jobs)}
+        for job in jobs:
+            eid, values, _ = _refit_job(job)
+            out[eid] = values
+            bar.update()
+    else:
+        for fut in as_completed([pool.submit(_refit_job, j) for j in jobs]):
+            eid, values, _ = fut.result()
+            out[eid] = values
+            bar.update()
+    bar.close()
+    return out
 
 
 def fit_at(problem: FitProblem, spec: ModelSpec, mask: np.ndarray, floor, values) -> Fit:
@@ -362,59 +385,36 @@ def diagnose(
                 {e.id: (specs[e.id], probe_values(e, specs[e.id], current.values)) for e in cands},
                 floor,
             )
-            # every candidate refitted locally from the current optimum and its starts
-            jobs = [
-                (
-                    trial,
-                    settings,
-                    specs[e.id],
-                    mask,
-                    floor,
-                    _seeds(specs[e.id], current.values, base_values),
-                    settings.seed + 101 * (rnd + 1) + i,
-                    e.id,
-                    0,
-                )
-                for i, e in enumerate(cands)
-            ]
-            progress(f"round {rnd + 1}: refitting {len(jobs)} candidates")
             t0 = time.perf_counter()
-            fits = _fits_of(problem, specs, mask, floor, _refit_all(jobs, settings, pool))
-            scores = _scores(fits, current, floor, structured, sig)
-            # the leading ones globally (differential evolution seeded with their optimum)
-            lead = sorted(scores, key=lambda x: -x.delta_bic)[: settings.n_global]
-            gjobs = [
-                (
+            for attempt in range(2):
+                fits, lead = _refit_round(
                     trial,
                     settings,
-                    specs[sc.effect],
+                    problem,
+                    specs,
+                    cands,
+                    current,
+                    base_values,
                     mask,
                     floor,
-                    [
-                        fits[sc.effect].values,
-                        *_seeds(specs[sc.effect], current.values, base_values),
-                    ],
-                    settings.seed + 7 * (rnd + 1) + i,
-                    sc.effect,
-                    settings.candidate_screen,
+                    pool,
+                    settings.seed + 101 * (rnd + 1) + 13 * attempt,
+                    progress,
+                    rnd,
                 )
-                for i, sc in enumerate(lead)
-            ]
-            for eid, f in _fits_of(
-                problem, specs, mask, floor, _refit_all(gjobs, settings, pool)
-            ).items():
-                if f.m2ll < fits[eid].m2ll:
-                    fits[eid] = f
-            # a refit that found a better optimum of the current model itself (its effect
-            # off) improves the current model: nested comparisons are against the best one
-            improved = _improve_current(problem, spec, mask, floor, current, fits, lead)
-            if improved is not None:
+                # a refit that found a better optimum of the current model itself (its effect
+                # off) improves the current model; the round is redone from it once
+                improved = _improve_current(problem, spec, mask, floor, current, fits, lead)
+                if improved is None:
+                    break
                 gain = current.m2ll - improved.m2ll
                 progress(f"round {rnd + 1}: current model improved by {gain:.1f} (−2 ln L)")
                 current = improved
                 if rnd == 0:
                     base_fit = improved
                     base_dec = _decompose(problem, base_fit, mask)
+                dec = _decompose(problem, current, mask)
+                structured = [s for s in SIGNALS if dec.structure[s].structured] or list(SIGNALS)
                 sig = signatures(
                     current,
                     {
@@ -423,9 +423,9 @@ def diagnose(
                     },
                     floor,
                 )
-                for eid in fits:
-                    if fits[eid].m2ll > current.m2ll:
-                        fits[eid] = _fit_with_off(problem, specs[eid], mask, floor, current, eid)
+            for eid in fits:
+                if fits[eid].m2ll > current.m2ll:
+                    fits[eid] = _fit_with_off(problem, specs[eid], mask, floor, current, eid)
             scores = _scores(fits, current, floor, structured, sig)
             if sib_problem is not None:
                 _transfer(sib_problem, scores, specs, fits, current, spec, floor)
@@ -474,6 +474,62 @@ def diagnose(
     result.wall_time_s = time.perf_counter() - t_all
     progress(f"verdict {result.verdict} ({result.wall_time_s:.0f} s)")
     return result
+
+
+def _refit_round(
+    trial,
+    settings,
+    problem,
+    specs,
+    cands,
+    current: Fit,
+    base_values,
+    mask,
+    floor,
+    pool,
+    seed: int,
+    progress: Progress,
+    rnd: int,
+) -> tuple[dict[str, Fit], list[Score]]:
+    """Every candidate refitted locally from the current optimum and its starts, then the
+    leading ones globally (multi-start seeded with their optimum)."""
+    jobs = [
+        (
+            trial,
+            settings,
+            specs[e.id],
+            mask,
+            floor,
+            _seeds(specs[e.id], current.values, base_values),
+            seed + i,
+            e.id,
+            0,
+        )
+        for i, e in enumerate(cands)
+    ]
+    progress(f"round {rnd + 1}: refitting {len(jobs)} candidates")
+    fits = _fits_of(problem, specs, mask, floor, _refit_all(jobs, settings, pool))
+    sig0 = dict.fromkeys(fits, 0.0)
+    scores = _scores(fits, current, floor, list(SIGNALS), sig0)
+    lead = sorted(scores, key=lambda x: -x.delta_bic)[: settings.n_global]
+    gjobs = [
+        (
+            trial,
+            settings,
+            specs[sc.effect],
+            mask,
+            floor,
+            [fits[sc.effect].values, *_seeds(specs[sc.effect], current.values, base_values)],
+            seed + 500 + i,
+            sc.effect,
+            settings.candidate_screen,
+        )
+        for i, sc in enumerate(lead)
+    ]
+    for eid, f in _fits_of(problem, specs, mask, floor, _refit_all(gjobs, settings, pool)).items():
+        if f.m2ll < fits[eid].m2ll:
+            fits[eid] = f
+    return fits, lead
 
 
 def _fits_of(problem, specs, mask, floor, results: Mapping[str, dict]) -> dict[str, Fit]:
@@ -651,6 +707,7 @@ def _result(
         known=dict(known),
         settings=asdict(settings),
         wall_time_s=0.0,
+        frames={"baseline": base_dec.frame, "final": final_dec.frame},
         version=code_version(),
         created=datetime.now(UTC).isoformat(timespec="seconds"),
     )
