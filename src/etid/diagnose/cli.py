@@ -62,6 +62,9 @@ def add_parser(subparsers: Any, figure: FigureWriter | None = None) -> argparse.
         metavar="EFFECT",
         help=f"start from the baseline with this effect ({', '.join(LIBRARY)})",
     )
+    s.add_argument(
+        "--candidates", help="comma-separated effect ids to consider (default: the whole library)"
+    )
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--jobs", type=int, default=None, help="parallel processes")
     s.add_argument("--scheduler", help="Dask scheduler address (--all on a cluster)")
@@ -124,12 +127,13 @@ def diagnose_one(
     data_dir: str | None,
     figure: FigureWriter | None,
     verbose: bool = True,
+    candidates: list[str] | None = None,
 ) -> tuple[DiagnoseResult, Path, bool]:
     """Diagnose one trial unless a current result exists; write the result (and figure)."""
     from etid.trials import load_trial
 
     path = result_path(trial.id, out_dir)
-    key = digest(trial.sha256, settings, known, baseline)
+    key = digest(trial.sha256, settings, known, [*baseline, "|", *(candidates or [])])
     if not force and path.is_file():
         try:
             old = DiagnoseResult.load(path)
@@ -144,7 +148,9 @@ def diagnose_one(
         if verbose:
             print(f"[{trial.id}] {msg}", file=sys.stderr, flush=True)
 
-    res = diagnose(trial, settings, known, baseline, sibling=sibling, progress=say)
+    res = diagnose(
+        trial, settings, known, baseline, sibling=sibling, progress=say, candidates=candidates
+    )
     res.settings["digest"] = key
     res.settings["held_out_trial"] = sib_id
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -189,7 +195,15 @@ def cmd_diagnose(args: argparse.Namespace, figure: FigureWriter | None = None) -
     trial = _load(args)
     settings = Settings(**{**asdict(settings), "progress_bar": True})
     res, path, skipped = diagnose_one(
-        trial, settings, known, list(args.baseline), out_dir, args.force, args.data_dir, figure
+        trial,
+        settings,
+        known,
+        list(args.baseline),
+        out_dir,
+        args.force,
+        args.data_dir,
+        figure,
+        candidates=_candidates(args),
     )
     if skipped:
         print(
@@ -201,6 +215,15 @@ def cmd_diagnose(args: argparse.Namespace, figure: FigureWriter | None = None) -
     else:
         print(res.text())
     return 0
+
+
+def _candidates(args: argparse.Namespace) -> list[str] | None:
+    if not getattr(args, "candidates", None):
+        return None
+    ids = [c.strip() for c in args.candidates.split(",") if c.strip()]
+    for c in ids:
+        effect(c)
+    return ids
 
 
 def _load(args: argparse.Namespace):
