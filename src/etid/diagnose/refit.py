@@ -18,8 +18,8 @@ from etid.diagnose.likelihood import mean_squares, minus_two_log_l
 FD_STEP_Z = 0.01
 """Forward-difference step in the O(1) decision variables (larger than the simulator's
 switching-time quantisation to dt)."""
-SIGMA_ROUNDS = 3
-LSQ_MAX_NFEV = 30
+SIGMA_ROUNDS = 2
+LSQ_MAX_NFEV = 20
 
 
 @dataclass

@@ -166,17 +166,17 @@ def describe(sub: pd.DataFrame, s: str) -> str:
     if ss <= 0:
         return f"{s} fits exactly"
     hh = float(np.dot(yhat, yhat))
-    if hh > 0:
-        a = float(np.dot(r, yhat) / hh)
-        if (a * a * hh) / ss > PROPORTIONAL_SHARE and a < 1.0:
-            ratio = 1.0 - a  # data ≈ (1 − a) · model
-            if ratio > 0:
-                how = f"{1 / ratio:.3g}× low" if ratio < 1 else f"{ratio:.3g}× high"
-                return f"{s} reads {how} throughout (data ≈ {ratio:.3g} × model)"
+    a = float(np.dot(r, yhat) / hh) if hh > 0 else 0.0
+    share_gain = (a * a * hh) / ss if hh > 0 else 0.0
     mean = float(np.mean(r))
-    if mean * mean * len(r) / ss > OFFSET_SHARE:
+    share_offset = mean * mean * len(r) / ss
+    if share_offset >= OFFSET_SHARE and share_offset >= share_gain - 0.05:
         how = "low" if mean > 0 else "high"
         return f"{s} reads {_fmt(s, mean)} {how} throughout"
+    if share_gain > PROPORTIONAL_SHARE and a < 1.0:
+        ratio = 1.0 - a  # data ≈ (1 − a) · model
+        how = f"{1 / ratio:.3g}× low" if ratio < 1 else f"{ratio:.3g}× high"
+        return f"{s} reads {how} throughout (data ≈ {ratio:.3g} × model)"
     best, share, part = _largest_phase(sub, s)
     bias = float(np.mean(part[f"{s}_resid"]))
     where = "below" if bias > 0 else "above"

@@ -44,7 +44,7 @@ class DiagnoseResult(SavedResult):
     rmse: dict[str, dict[str, float]]
     phases: list[dict[str, Any]]
     words: dict[str, dict[str, str]]
-    structure: dict[str, dict[str, dict[str, float]]]
+    structure: dict[str, dict[str, dict[str, Any]]]
     hint: dict[str, Any] | None
     baseline: dict[str, Any]
     final_model: dict[str, Any]

@@ -68,10 +68,11 @@ class Settings:
     jobs: int | None = None
     baseline_screen: int = 384
     baseline_local: int = 6
+    baseline_seed_local: int = 6
     candidate_screen: int = 128
     candidate_local: int = 3
     max_rounds: int = 3
-    n_global: int = 3
+    n_global: int = 2
     """Leading candidates of each round refitted globally (differential evolution)."""
     progress_bar: bool = False
     """A bar of the candidate refits on stderr."""
@@ -84,6 +85,8 @@ class Settings:
         base = dict(
             baseline_screen=128,
             baseline_local=3,
+            baseline_seed_local=3,
+            n_global=1,
             candidate_screen=48,
             candidate_local=2,
             max_rounds=2,
@@ -107,6 +110,8 @@ def problem_for(trial: Trial, settings: Settings) -> FitProblem:
     return make_problem(trial, FitOptions(compartments=1, bounds="wide", t_end_s=settings.t_end_s))
 
 
+REDO_GAIN = 10.0
+"""Improvement of the current model (−2 ln L) that makes a round start again from it."""
 HELD_OUT_SEGMENTS = (2, 5)
 N_SEGMENTS = 8
 
@@ -350,7 +355,13 @@ def diagnose(
     ev0 = Evaluator(problem, spec0, mask)
     seeds0 = [{**_defaults(ev0), **s} for s in data_starts(problem)]
     base_fit = global_fit(
-        ev0, floor, seeds0, settings.seed, settings.baseline_screen, settings.baseline_local
+        ev0,
+        floor,
+        seeds0,
+        settings.seed,
+        settings.baseline_screen,
+        settings.baseline_local,
+        n_seed_local=settings.baseline_seed_local,
     )
     base_dec = _decompose(problem, base_fit, mask)
     progress(
@@ -410,6 +421,7 @@ def diagnose(
                 gain = current.m2ll - improved.m2ll
                 progress(f"round {rnd + 1}: current model improved by {gain:.1f} (−2 ln L)")
                 current = improved
+                redo = gain > REDO_GAIN
                 if rnd == 0:
                     base_fit = improved
                     base_dec = _decompose(problem, base_fit, mask)
@@ -423,6 +435,8 @@ def diagnose(
                     },
                     floor,
                 )
+                if not redo:
+                    break
             for eid in fits:
                 if fits[eid].m2ll > current.m2ll:
                     fits[eid] = _fit_with_off(problem, specs[eid], mask, floor, current, eid)

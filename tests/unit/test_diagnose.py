@@ -1,0 +1,132 @@
+"""The diagnosis (etid.diagnose): the structure test, the residual in words, the baseline
+spec, and one short diagnosis end to end through the user's path (a synthetic trial in the
+lab's CSV format with a withheld leak, read with its rig file, ``etid diagnose --data --rig
+--json``): the leak is named with its magnitude, and the JSON has exactly the issue's keys."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from etid.cli import main
+from etid.diagnose.benchmark import Case, outcome, write_case
+from etid.diagnose.residuals import describe
+from etid.diagnose.spec import BASELINE_FIXED, baseline_spec, parse_known
+from etid.diagnose.structure import structure_test
+from etid.errors import EtidError
+from etid.synthetic import correlated_noise, sample_times
+
+SCHEMA_KEYS = {"trial", "verdict", "selected", "located", "ranking", "rmse"}
+SELECTED_KEYS = {"effect", "parameters", "interval", "shrink"}
+RMSE_KEYS = {"baseline", "final", "held_out_baseline", "held_out_final"}
+
+
+def test_structure_test_tells_noise_from_structure() -> None:
+    rng = np.random.default_rng(5)
+    t = sample_times(6.0, rng)
+    noise = [structure_test(correlated_noise(t, 1.0, 0.05, 3, rng), t) for _ in range(40)]
+    assert np.mean([s.structured for s in noise]) <= 0.05
+    slow = [
+        structure_test(correlated_noise(t, 1.0, 0.05, 3, rng) + 2.0 * np.sin(t), t)
+        for _ in range(20)
+    ]
+    assert all(s.structured for s in slow)
+    assert min(s.ratio for s in slow) > max(s.ratio for s in noise)
+
+
+def test_residual_in_words() -> None:
+    t = np.linspace(0, 6, 300)
+    model = 1e-4 * (1.0 + np.sin(t))
+    sub = pd.DataFrame(
+        {
+            "t": t,
+            "phase": "burst",
+            "flow_model": model,
+            "flow_resid": model - 0.1 * model,  # the data read 10× low
+            "pressure_model": np.ones_like(t),
+            "pressure_resid": np.full_like(t, -1500.0),  # the data read 1.5 kPa high
+        }
+    )
+    assert describe(sub, "flow").startswith("flow reads 10× low throughout")
+    assert describe(sub, "pressure") == "pressure reads 1.5 kPa high throughout"
+
+
+def test_baseline_spec() -> None:
+    spec = baseline_spec()
+    assert spec.options.compartments == 1
+    assert spec.options.initial_moles_exclude_supply_line is False  # starts at atmosphere
+    assert set(spec.free) & {"t_start", "L_offset"} == {"t_start", "L_offset"}
+    assert not set(spec.free) & {"flow_gain", "P_offset", "K2drag", "threshold_taper"}
+    assert spec.fixed["flow_gain"] == 1.0 == BASELINE_FIXED["flow_gain"]
+    known = baseline_spec({"flow_gain": 0.097})
+    assert known.fixed["flow_gain"] == 0.097
+    two = baseline_spec(baseline_effects=["two_compartment"])
+    assert two.options.compartments == 2 and "ET_Res_ratio" in two.free
+    assert two.effects == ("two_compartment",)
+
+
+@pytest.mark.parametrize(
+    ("items", "match"),
+    [
+        (["flow_gain"], "expected name=value"),
+        (["nope=1"], "unknown parameter"),
+        (["flow_gain=abc"], "expected a number"),
+    ],
+)
+def test_known_is_checked(items: list[str], match: str) -> None:
+    with pytest.raises(EtidError, match=match) as exc:
+        parse_known(items)
+    assert "\n" not in str(exc.value)
+
+
+def test_bad_input_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["diagnose", "--trial", "demo", "--baseline", "three_compartment"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unknown effect 'three_compartment'" in err
+
+
+def test_diagnosis_names_a_withheld_leak(tmp_path: Path, capsys, monkeypatch) -> None:
+    monkeypatch.setenv("ETID_FAST", "1")
+    case = Case("leak_test", "library", "leak", {}, 3)
+    csv, rig, record = write_case(case, tmp_path)
+    code = main(
+        [
+            "diagnose",
+            "--data",
+            str(csv),
+            "--rig",
+            str(rig),
+            "--json",
+            "--t-end",
+            "6",
+            "--jobs",
+            "1",
+            "--candidates",
+            "leak,flow_gain,sensor_lag_flow",
+            "--out-dir",
+            str(tmp_path),
+        ]
+    )
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == SCHEMA_KEYS
+    assert set(out["rmse"]) == RMSE_KEYS
+    assert out["verdict"] == "leak"
+    sel = out["selected"][0]
+    assert set(sel) == SELECTED_KEYS
+    G = sel["parameters"]["G_leak"]
+    true_G = record["truth"]["G_leak"]
+    assert abs(G - true_G) < 0.1 * true_G
+    lo, hi = sel["interval"]["G_leak"]
+    assert lo <= G <= hi
+    assert sel["shrink"]["flow"] < 0.2  # the flow residual shrinks at least fivefold
+    saved = tmp_path / "leak_test.diagnose.json"
+    assert saved.is_file() and (tmp_path / "leak_test.diagnose.png").is_file()
+    from etid.diagnose.result import DiagnoseResult
+
+    res = DiagnoseResult.load(saved)
+    assert outcome(record, res)["correct"]
