@@ -188,15 +188,24 @@ def burst_thresholds(problem: FitProblem) -> dict[str, float]:
 
 # ---- refits (in worker processes) ---------------------------------------------------------------
 def _seeds(spec: ModelSpec, current: Mapping[str, float], base: Mapping[str, float]) -> list:
-    """Start values for a refit: the current optimum with each of the new parameters' starts."""
+    """Start values for a refit: the current optimum with each of the new parameters' starts
+    (an effect's own start rule first, e.g. force thresholds from the pressure ones)."""
+    derived: dict[str, float] = {}
+    for eid in spec.effects:
+        rule = LIBRARY[eid].start
+        if rule is not None:
+            derived.update(rule(current, base))
     new = [n for n in spec.free if n not in current and n in spec.starts]
     seeds = []
     combos = max((len(spec.starts[n]) for n in new), default=1)
     for i in range(max(combos, 1)):
-        v = dict(current)
+        v = {**dict(current), **{k: x for k, x in derived.items() if k not in current}}
         for n in new:
             st = spec.starts[n]
-            v[n] = st[min(i, len(st) - 1)] if st else base.get(n, REGISTRY[n].default)
+            if st:
+                v[n] = st[min(i, len(st) - 1)]
+            elif n not in v:
+                v[n] = base.get(n, REGISTRY[n].default)
         seeds.append(v)
     return seeds
 

@@ -231,7 +231,7 @@ _PARAMETERS: tuple[Parameter, ...] = (
         "v_s",
         "m/s",
         ROLE_KNOWN,
-        0.01,
+        0.05,
         "speed over which the static friction falls off to the Coulomb torque",
         "candidate effect `static_friction` (etid.diagnose)",
         wide_bounds=(1e-3, 0.2),

@@ -9,6 +9,7 @@ registry's defaults (or the rig's known value), which give back the baseline exa
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -55,6 +56,9 @@ class Effect:
     """Drawn as a withheld effect in ``etid diagnose --benchmark``."""
     source: str = ""
     """Where the effect comes from (seed equation, the reference code, the fills)."""
+    start: Callable[[Mapping[str, float], Mapping[str, float]], dict[str, float]] | None = None
+    """Start values of its parameters from the current values and the rig's (for parameters
+    that take over from baseline ones, e.g. force thresholds from pressure thresholds)."""
 
     @property
     def parameter_names(self) -> tuple[str, ...]:

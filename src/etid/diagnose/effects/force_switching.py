@@ -1,6 +1,21 @@
 """``force_switching``: GROWING/STUCK switch on the eversion force (eq. 20), not the pressure."""
 
+from collections.abc import Mapping
+from math import pi
+
 from etid.diagnose.effects.base import Effect, Free
+
+
+def _start(values: Mapping[str, float], rig: Mapping[str, float]) -> dict[str, float]:
+    """F = ½(P − Patm)·πR² at the current pressure thresholds (eq. 6)."""
+    A = pi * rig["ET_radius"] ** 2
+    P_atm = rig["Patm"]
+    return {
+        "F_break0": 0.5 * (values.get("PBA_static", rig["PBA_static"]) - P_atm) * A,
+        "F_halt0": 0.5 * (values.get("PHalt_dyn", rig["PHalt_dyn"]) - P_atm) * A,
+        "dF1dL": 0.0,
+    }
+
 
 EFFECT = Effect(
     id="force_switching",
@@ -18,4 +33,5 @@ EFFECT = Effect(
     aliases=("threshold_taper",),
     benchmark=False,
     source="seed eq. 20",
+    start=_start,
 )

@@ -8,6 +8,6 @@ EFFECT = Effect(
     signature="each burst starts late and then runs away: sharper, higher burst onsets, "
     "pressure overshoots before motion",
     signals=("length", "pressure"),
-    frees=(Free("Tau_static_excess", (0.0, 0.08), (0.003, 0.015), (0.006, 0.02)),),
+    frees=(Free("Tau_static_excess", (0.0, 0.08), (0.005, 0.02), (0.01, 0.03)),),
     source="physics.friction_torque (off Δτ_s = 0)",
 )
