@@ -46,6 +46,7 @@ def add_parser(subparsers: Any, figure: FigureWriter | None = None) -> argparse.
     g.add_argument(
         "--benchmark", action="store_true", help="check on synthetic trials with withheld effects"
     )
+    g.add_argument("--summary", action="store_true", help="a markdown table of the saved diagnoses")
     s.add_argument("--rig", help="rig description (.toml/.json) with the known parameters")
     s.add_argument("--json", action="store_true", help="print the machine summary (JSON)")
     s.add_argument(
@@ -190,6 +191,11 @@ def cmd_diagnose(args: argparse.Namespace, figure: FigureWriter | None = None) -
     out_dir = Path(args.out_dir) if args.out_dir else None
     if args.benchmark:
         return _benchmark(args, settings, out_dir)
+    if args.summary:
+        from etid.diagnose.summary import markdown, summary_table
+
+        print(markdown(summary_table(out_dir or fits_dir())))
+        return 0
     if args.all:
         return _all(args, settings, known, out_dir, figure)
     trial = _load(args)

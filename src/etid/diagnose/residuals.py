@@ -102,8 +102,10 @@ def decompose(
     yhat: Mapping[str, np.ndarray],
     modes: np.ndarray,
     mask: np.ndarray,
+    noise: Mapping[str, float] | None = None,
 ) -> Decomposition:
-    """Decompose the residuals model − data on the samples of ``mask`` (see the module)."""
+    """Decompose the residuals model − data on the samples of ``mask`` (see the module);
+    ``noise``: each signal's point-to-point noise in the data."""
     frame = pd.DataFrame({"t": t, "L": y["length"], "fitted": mask})
     frame["phase"] = phases(data, t, y["length"])
     frame["mode"] = [MODE_NAMES.get(int(m), str(m)) for m in modes]
@@ -112,7 +114,11 @@ def decompose(
         frame[f"{s}_model"] = yhat[s]
         frame[f"{s}_resid"] = yhat[s] - y[s]
     sub = frame[mask]
-    struct = {s: structure_test(sub[f"{s}_resid"].to_numpy(), sub["t"].to_numpy()) for s in y}
+    noise = noise or {}
+    struct = {
+        s: structure_test(sub[f"{s}_resid"].to_numpy(), sub["t"].to_numpy(), noise.get(s))
+        for s in y
+    }
     table = _table(sub, tuple(y))
     words = {s: describe(sub, s) for s in y}
     located = locate(sub, struct, words)

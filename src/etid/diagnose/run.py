@@ -337,7 +337,7 @@ def _decompose(problem: FitProblem, fit: Fit, mask: np.ndarray) -> Decomposition
     data = problem.trial.window(problem.options.t_end_s).data
     y = {s: problem.y[s] for s in SIGNALS}
     yhat = {s: fit.pred.y[s][0] for s in SIGNALS}
-    return decompose(data, problem.t, y, yhat, fit.pred.modes[0], mask)
+    return decompose(data, problem.t, y, yhat, fit.pred.modes[0], mask, floors(problem))
 
 
 def diagnose(
@@ -745,4 +745,5 @@ def _struct(dec: Decomposition, s: str) -> dict[str, float]:
         "runs_p": float(st.runs_p),
         "ljung_box_p": float(st.ljung_box_p),
         "rho1": float(st.rho1),
+        "noise_ratio": float(st.noise_ratio),
     }

@@ -6,7 +6,8 @@ tenths of seconds to seconds. The test compares the residual's means over blocks
 v_b = (γ₀ + 2 Σ_k (1 − k/B) γ_k)/B, from the autocovariances of the residual's deviations from
 its block means (lags ≤ ``NOISE_LAGS`` measured, a geometric tail beyond): χ² = Σ m_j²/v_b
 over the blocks, about χ²(n_blocks) for noise. Slow structure moves the block means, not the
-deviations from them. Also
+deviations from them. A residual whose RMS is far above the data's own point-to-point noise
+(``MAX_NOISE_RATIO``) is structured whatever its time scale. Also
 reported: the Wald–Wolfowitz runs test on the block means' signs and the Ljung–Box test on
 the block means (statsmodels), and the lag-1 autocorrelation.
 """
@@ -28,6 +29,10 @@ NOISE_LAGS = 3
 """Lags [samples] over which the noise may be correlated."""
 P_STRUCTURED = 1e-3
 """p-value of the block test below which a residual is called structured."""
+MAX_NOISE_RATIO = 12.0
+"""A residual whose RMS exceeds this many times the data's own point-to-point noise is
+structured whatever its time scale (the block test cannot see oscillations faster than its
+blocks; the synthetic lab-like noise leaves residuals 4–7× its point-to-point level)."""
 
 
 @dataclass(frozen=True)
@@ -48,11 +53,16 @@ class Structure:
     rho1: float
     runs_p: float
     ljung_box_p: float
+    noise_ratio: float = 0.0
+    """RMS of the residual over the data's point-to-point noise."""
 
     @property
     def excess(self) -> float:
-        """ln of the block ratio above 1 (0 for noise)."""
-        return float(max(0.0, np.log(self.ratio))) if self.ratio > 0 else 0.0
+        """How far from noise: ln of the block ratio, or of the RMS over the point-to-point
+        noise beyond :data:`MAX_NOISE_RATIO`, whichever is larger (0 for noise)."""
+        block = float(np.log(self.ratio)) if self.ratio > 0 else 0.0
+        level = float(np.log(self.noise_ratio / MAX_NOISE_RATIO)) if self.noise_ratio > 0 else 0.0
+        return max(0.0, block, level)
 
 
 def block_length(t: np.ndarray) -> int:
@@ -60,13 +70,17 @@ def block_length(t: np.ndarray) -> int:
     return max(2 * NOISE_LAGS + 2, round(BLOCK_S / dt))
 
 
-def structure_test(r: np.ndarray, t: np.ndarray) -> Structure:
-    """The block test (module docstring) of residual ``r`` at times ``t``."""
+def structure_test(r: np.ndarray, t: np.ndarray, noise: float | None = None) -> Structure:
+    """The block test (module docstring) of residual ``r`` at times ``t``; with ``noise``,
+    the data's point-to-point noise, a residual far above it is structured too."""
     r = np.asarray(r, float)
+    ratio_pp = float(np.sqrt(np.mean(r * r)) / noise) if noise and len(r) else 0.0
     B = block_length(t)
     nb = len(r) // B
     if nb < 3:
-        return Structure(0.0, nb, 1.0, 1.0, False, np.array([]), np.array([]), 0.0, 0.0, 1.0, 1.0)
+        return Structure(
+            0.0, nb, 1.0, 1.0, False, np.array([]), np.array([]), 0.0, 0.0, 1.0, 1.0, ratio_pp
+        )
     used = r[: nb * B]
     m = used.reshape(nb, B).mean(axis=1)
     tc = t[: nb * B].reshape(nb, B).mean(axis=1)
@@ -100,11 +114,12 @@ def structure_test(r: np.ndarray, t: np.ndarray) -> Structure:
         nb,
         p,
         chi2 / nb,
-        p < P_STRUCTURED,
+        bool(p < P_STRUCTURED or ratio_pp > MAX_NOISE_RATIO),
         m,
         tc,
         v_b,
         lag1_autocorrelation(r),
         runs_p,
         float(lb["lb_pvalue"].iloc[0]),
+        ratio_pp,
     )
