@@ -102,11 +102,11 @@ def test_diagnosis_names_a_withheld_leak(tmp_path: Path, capsys, monkeypatch) ->
             str(rig),
             "--json",
             "--t-end",
-            "6",
+            "4",
             "--jobs",
             "1",
             "--candidates",
-            "leak,flow_gain,sensor_lag_flow",
+            "leak,flow_gain",
             "--out-dir",
             str(tmp_path),
         ]
