@@ -126,9 +126,20 @@ def fit_mask(t: np.ndarray, held_out_fraction: float = 0.25) -> np.ndarray:
     return ~np.isin(seg, HELD_OUT_SEGMENTS)
 
 
-def floors(problem: FitProblem) -> dict[str, float]:
+FLOOR_FRACTION = 0.2
+"""Noise floor of the likelihood as a fraction of the data's point-to-point noise: only a
+guard against ln 0 (the point-to-point estimate overstates quantised signals such as the
+logged flow, and a higher floor would let a fit ignore a signal below it)."""
+
+
+def noise(problem: FitProblem) -> dict[str, float]:
     """The data's own point-to-point noise per signal (no range floor)."""
     return {s: noise_level(problem.y[s], 0.0) for s in SIGNALS}
+
+
+def floors(problem: FitProblem) -> dict[str, float]:
+    """The likelihood's noise floors (``FLOOR_FRACTION`` of :func:`noise`)."""
+    return {s: FLOOR_FRACTION * v for s, v in noise(problem).items()}
 
 
 def data_starts(problem: FitProblem) -> list[dict[str, float]]:
@@ -337,7 +348,7 @@ def _decompose(problem: FitProblem, fit: Fit, mask: np.ndarray) -> Decomposition
     data = problem.trial.window(problem.options.t_end_s).data
     y = {s: problem.y[s] for s in SIGNALS}
     yhat = {s: fit.pred.y[s][0] for s in SIGNALS}
-    return decompose(data, problem.t, y, yhat, fit.pred.modes[0], mask, floors(problem))
+    return decompose(data, problem.t, y, yhat, fit.pred.modes[0], mask, noise(problem))
 
 
 def diagnose(
