@@ -58,7 +58,15 @@ class DiagnoseResult(SavedResult):
     benchmark: dict[str, Any] = field(default_factory=dict)
     frames: dict[str, pd.DataFrame] = field(default_factory=dict)
     """Per-sample residuals of the baseline and the final model (t, L, phase, mode, fitted,
-    each signal's data, model and residual, SI units)."""
+    each signal's data, model and residual, SI units), for the figures: not saved (the file
+    holds no copy of the lab's data)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        frames, self.frames = self.frames, {}
+        try:
+            return super().to_dict()
+        finally:
+            self.frames = frames
 
     def summary(self) -> dict[str, Any]:
         """The issue's machine schema (``etid diagnose --json``)."""
