@@ -8,10 +8,20 @@ import numpy as np
 import pytest
 
 from etid import cli
-from etid.constants import FLOW, L_DOT_REEL, L_REEL, M3_S_PER_LPM, P_GAUGE, THETA_REEL, T
+from etid.constants import (
+    FLOW,
+    L_DOT_REEL,
+    L_REEL,
+    M3_S_PER_LPM,
+    P_GAUGE,
+    ROLE_KNOWN,
+    THETA_REEL,
+    T,
+)
 from etid.data import read_recording
 from etid.model import exact
 from etid.model.options import preset
+from etid.model.registry import REGISTRY
 from etid.parameter_sets import parameter_set
 from etid.synthetic import (
     ENCODER_STEP_RAD,
@@ -126,4 +136,5 @@ def test_files_pass_etid_check(tmp_path, capsys):
     files = write_trial(_spec(noise=NoiseSpec(pressure_Pa=80.0)), tmp_path / "syn")
     assert cli.main(["check", str(files.csv), "--rig", str(files.rig)]) == 0
     out = capsys.readouterr().out
-    assert "14 known parameters" in out and "friction lo" in out
+    n_known = len(REGISTRY.names(ROLE_KNOWN))  # every known parameter of the set, effects' too
+    assert f"{n_known} known parameters" in out and "friction lo" in out
