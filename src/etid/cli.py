@@ -984,6 +984,11 @@ def build_parser() -> argparse.ArgumentParser:
     from etid.tune.cli import add_parser as add_tune_parser
 
     add_tune_parser(sub)
+
+    from etid.diagnose.cli import add_parser as add_diagnose
+    from etid.report.figures.diagnose import diagnose_figure
+
+    add_diagnose(sub, figure=diagnose_figure)
     return p
 
 
