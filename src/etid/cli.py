@@ -452,6 +452,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--markdown", action="store_true")
     _common(s)
     s.set_defaults(func=cmd_joint)
+
+    from etid.identify.cli import add_parser as add_identify
+    from etid.report.figures import identify as identify_figures
+
+    add_identify(sub, figures=identify_figures)
     return p
 
 
