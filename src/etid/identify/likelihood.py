@@ -23,7 +23,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy import optimize
 
-from etid.fitting.covariance import central_jacobian
 from etid.fitting.problem import FitProblem
 
 JACOBIAN_FIRST_STEP_Z = 1e-3
@@ -37,6 +36,21 @@ GAP_PENALTY_SCALE_PA = 10.0
 much as one residual of one noise level (the fit refuses such points outright)."""
 LINEAR_NUISANCE = ("P_offset", "L_offset", "flow_gain")
 """Nuisance parameters profiled in closed form (each is linear in one signal)."""
+
+
+def forward_jacobian(
+    fun, z0: np.ndarray, step: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> np.ndarray:
+    """Jacobian of ``fun`` at ``z0`` by forward differences (backward at an upper bound):
+    the inner optimiser's, half the cost of central ones (the local analysis uses those)."""
+    f0 = fun(z0)
+    cols = []
+    for i in range(len(z0)):
+        z = z0.copy()
+        z[i] = z0[i] + step[i] if z0[i] + step[i] <= upper[i] else max(z0[i] - step[i], lower[i])
+        dz = z[i] - z0[i]
+        cols.append((fun(z) - f0) / dz if dz != 0 else np.zeros_like(f0))
+    return np.column_stack(cols)
 
 
 @dataclass(frozen=True)
@@ -151,7 +165,7 @@ class Likelihood:
             return float(r @ r)
 
         def jac(zz: np.ndarray) -> np.ndarray:
-            J = central_jacobian(fun, zz, h, lo, hi)
+            J = forward_jacobian(fun, zz, h, lo, hi)
             norm = np.linalg.norm(J, axis=0)
             h[:] = np.clip(kappa / np.maximum(norm, 1e-300), 1e-7 * span, 0.03 * span)
             return J
@@ -172,7 +186,7 @@ class Likelihood:
                 gtol=1e-10,
                 max_nfev=trf_nfev,
             )
-            nfev += int(res.nfev) + int(res.njev or 0) * 2 * len(names)
+            nfev += int(res.nfev) + int(res.njev or 0) * len(names)
             status = int(res.status)
             c_trf = cost(res.x)
             if c_trf < c:

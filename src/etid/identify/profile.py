@@ -16,6 +16,7 @@ and the verdict (:func:`verdict`).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -50,7 +51,7 @@ class ProfileOptions:
     """Step limits as fractions of the bound range (in z)."""
     rounds: int = 1
     trf_nfev: int = 10
-    nm_maxfev: int = 500
+    nm_maxfev: int = 300
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -79,6 +80,10 @@ class ProfileRecord:
     jagged: bool = False
     max_drop: float = 0.0
     chi2_ref: float = float("nan")
+    offset: float = 0.0
+    """How far the profile's own minimum stays above the lowest χ² known (its inner
+    optimisations did not come back down to it); when above the restart tolerance its
+    intervals are taken relative to its own minimum and the words say so."""
     nfev: int = 0
     wall_time_s: float = 0.0
 
@@ -220,9 +225,15 @@ def verdict(ci: list[float | None], flat: bool) -> str:
     return IDENTIFIABLE
 
 
-def analyse(rec: ProfileRecord, thr: Thresholds, chi2_ref: float) -> ProfileRecord:
+def analyse(
+    rec: ProfileRecord, thr: Thresholds, chi2_ref: float, tolerance: float = math.inf
+) -> ProfileRecord:
     """Fill in the intervals, jaggedness and verdict of a profile against the reference
-    minimum ``chi2_ref`` (the lowest χ² known for the problem)."""
+    minimum ``chi2_ref`` (the lowest χ² known for the problem); a profile whose own minimum
+    stays more than ``tolerance`` above it is measured from its own minimum (``offset``)."""
+    rec.offset = float(min(rec.chi2) - chi2_ref)
+    if rec.offset > tolerance:
+        chi2_ref = float(min(rec.chi2))
     rec.chi2_ref = float(chi2_ref)
     levels = {
         "pointwise": thr.pointwise,
@@ -264,6 +275,11 @@ def plain_words(rec: ProfileRecord, unit: str = "") -> str:
         return "open" if v is None else f"{v:.4g}"
 
     jag = " The profile is jagged (mode switching): read it with care." if rec.jagged else ""
+    if rec.chi2_ref > min(rec.chi2) - 1e-9 and rec.offset > 0:
+        jag += (
+            f" Its re-optimisations stayed {rec.offset:.3g} above the lowest χ² found: the "
+            "interval is measured from its own minimum."
+        )
     if rec.verdict == STRUCTURAL:
         return (
             f"{rec.name}: not determined at all: the likelihood is flat from bound to bound "

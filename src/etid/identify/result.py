@@ -38,7 +38,7 @@ class IdentifyOptions:
     first_step_se: float = 0.5
     rounds: int = 1
     trf_nfev: int = 10
-    nm_maxfev: int = 500
+    nm_maxfev: int = 300
     pair: bool = False
     """Also the two-parameter profile of the most correlated pair of free parameters."""
     pair_points: int = 7
@@ -125,7 +125,7 @@ class IdentifyResult(SavedResult):
     chi2_ref: float
     best: dict[str, float]
     noise: dict[str, Any]
-    thresholds: dict[str, float]
+    thresholds: dict[str, Any]
     local: LocalRecord | None
     profiles: dict[str, ProfileRecord] = field(default_factory=dict)
     pair: PairRecord | None = None

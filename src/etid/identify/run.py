@@ -174,24 +174,42 @@ def identify(
     options: IdentifyOptions | None = None,
     *,
     fit_file: str | Path | None = None,
+    **kw: Any,
+) -> IdentifyResult:
+    """Identify one saved fit on its trial (see the module docstring): the problem it solved,
+    started from its values, keyed by its checksum. Keywords: those of
+    :func:`identify_problem`."""
+    problem = problem_from_result(fit, trial)
+    return identify_problem(
+        problem, fit.values, options, key=fit_checksum(fit), fit_file=fit_file, **kw
+    )
+
+
+def identify_problem(
+    problem: FitProblem,
+    start: dict[str, float],
+    options: IdentifyOptions | None = None,
+    *,
+    key: str,
+    fit_file: str | Path | None = None,
     out: str | Path | None = None,
     jobs: int | None = None,
     scheduler: str | None = None,
     progress: bool = True,
     say: Callable[[str], None] | None = None,
 ) -> IdentifyResult:
-    """Identify one fit (see the module docstring); ``out``: the result file, written after
-    every profile (and read first to reuse what it holds)."""
+    """Identify a problem from start values (a fit's; the module docstring's steps). ``key``
+    names what was started from (a fit's checksum); ``out``: the result file, written after
+    every profile, and read first to reuse what it holds for the same key and options."""
     t_all = time.perf_counter()
     options = options or IdentifyOptions()
     say = say or (lambda _m: None)
-    problem = problem_from_result(fit, trial)
     lik = Likelihood(problem)
-    checksum = fit_checksum(fit)
+    checksum = key
     digest = options.profile_digest()
     previous = _previous(out, checksum, digest)
 
-    fit_values = dict(fit.values)
+    fit_values = dict(start)
     chi2_fit = lik.chi2(fit_values)
     if previous is not None:
         optimum, chi2_opt, nfev = dict(previous.optimum), previous.chi2_opt, previous.refine_nfev
@@ -217,10 +235,10 @@ def identify(
     loc = local.local_analysis(problem, optimum, nc.tau_pooled)
 
     result = IdentifyResult(
-        trial_id=fit.trial_id,
+        trial_id=problem.trial.id,
         fit_file=str(fit_file) if fit_file else None,
         fit_sha256=checksum,
-        data_sha256=fit.data_sha256,
+        data_sha256=problem.trial.sha256,
         options=options.to_dict(),
         profile_digest=digest,
         likelihood=LIKELIHOOD,
@@ -298,9 +316,9 @@ def identify(
 
 
 def restart_tolerance(thr: noise.Thresholds) -> float:
-    """A profile point this much below the optimum moves it (a tenth of the corrected
-    pointwise threshold, at least the naive one)."""
-    return max(0.1 * thr.pointwise, thr.pointwise_naive)
+    """A profile point this much below the optimum moves it (half the corrected pointwise
+    threshold, at least the naive one); smaller gains only move the reference minimum."""
+    return max(0.5 * thr.pointwise, thr.pointwise_naive)
 
 
 def _run_profiles(
@@ -363,7 +381,7 @@ def _finalise(result: IdentifyResult, thr: noise.Thresholds) -> None:
             best_v = {rec.name: rec.values[i], **{k: v[i] for k, v in rec.paths.items()}}
     result.chi2_ref, result.best = best_c, best_v
     for rec in result.profiles.values():
-        prof.analyse(rec, thr, best_c)
+        prof.analyse(rec, thr, best_c, restart_tolerance(thr))
 
 
 def _previous(out: str | Path | None, checksum: str, digest: str) -> IdentifyResult | None:
@@ -430,6 +448,8 @@ def trade_offs(result: IdentifyResult, n: int = 3) -> dict[str, list[tuple[str, 
         lo = x[0] if lo is None else lo
         hi = x[-1] if hi is None else hi
         inside = (x >= lo - 1e-12) & (x <= hi + 1e-12)
+        if inside.sum() < 3:
+            inside[:] = True
         moves = []
         for other, path in rec.paths.items():
             b = result.bounds.get(other, [np.nan, np.nan])

@@ -51,8 +51,8 @@ def profiles_figure(result: IdentifyResult, path_stem: str | Path) -> list[Path]
     names = list(result.profiles)
     ncol = min(5, max(1, len(names)))
     nrow = math.ceil(len(names) / ncol)
-    fig = Figure(figsize=(3.3 * ncol, 4.6 * nrow))
-    gs = fig.add_gridspec(2 * nrow, ncol, height_ratios=[2.2, 1.0] * nrow, hspace=0.55)
+    fig = Figure(figsize=(3.4 * ncol, 4.4 * nrow + 0.8))
+    gs = fig.add_gridspec(2 * nrow, ncol, height_ratios=[2.2, 1.0] * nrow, hspace=0.18)
     tau = float(result.thresholds["tau"])
     thr = result.thresholds
     moves = trade_offs(result)
@@ -63,9 +63,14 @@ def profiles_figure(result: IdentifyResult, path_stem: str | Path) -> list[Path]
         axp = fig.add_subplot(gs[2 * r + 1, c], sharex=ax)
         f, unit = _scale(name)
         x = np.asarray(rec.values) * f
-        d = (np.asarray(rec.chi2) - result.chi2_ref) / tau
-        top = max(1.6 * thr["simultaneous"] / tau, 6.0)
+        d = (np.asarray(rec.chi2) - rec.chi2_ref) / tau
+        top = max(
+            2.0 * thr["pointwise"] / tau,
+            min(1.1 * float(np.max(d)), 1.15 * thr["simultaneous"] / tau),
+        )
         lo_b, hi_b = (b * f for b in rec.bounds)
+        pad = 0.08 * max(x.max() - x.min(), 1e-12 * max(1.0, abs(x.max())))
+        view = (x.min() - pad, x.max() + pad)
         for ci_key, alpha in (("pointwise", 0.18), ("pointwise_naive", 0.35)):
             lo, hi = rec.ci.get(ci_key, [None, None])
             a = lo_b if lo is None else lo * f
@@ -75,18 +80,25 @@ def profiles_figure(result: IdentifyResult, path_stem: str | Path) -> list[Path]
         ax.axhline(thr["pointwise_naive"] / tau, color="k", lw=0.8, ls=":")
         ax.axhline(thr["simultaneous"] / tau, color="k", lw=0.8, ls="--")
         ax.plot(x, np.clip(d, None, top), "-", color="tab:blue", lw=1.0)
-        ax.plot(
-            x, np.clip(d, None, top), ".", color="tab:blue", ms=5, label="exact-simulator optimum"
-        )
+        ax.plot(x, np.clip(d, None, top), ".", color="tab:blue", ms=5)
         i0 = int(np.argmin(d))
         ax.plot(x[i0], d[i0], "*", color="k", ms=9)
-        for b in (lo_b, hi_b):
-            ax.axvline(b, color="0.4", lw=3, alpha=0.5)
-        pad = 0.04 * (hi_b - lo_b)
-        ax.set_xlim(min(lo_b, x.min()) - pad, max(hi_b, x.max()) + pad)
+        for b, side in ((lo_b, "lower"), (hi_b, "upper")):
+            if view[0] <= b <= view[1]:
+                ax.axvline(b, color="0.35", lw=3, alpha=0.5)
+                ax.text(
+                    b,
+                    0.97 * top,
+                    " bound" if side == "lower" else "bound ",
+                    fontsize=6.5,
+                    ha="left" if side == "lower" else "right",
+                    va="top",
+                    color="0.3",
+                )
+        ax.set_xlim(*view)
         ax.set_ylim(-0.05 * top, top)
         jag = ", jagged" if rec.jagged else ""
-        ax.set_title(f"{name}\n{rec.verdict.replace('_', ' ')}{jag}", fontsize=8.5)
+        ax.set_title(f"{name}: {rec.verdict.replace('_', ' ')}{jag}", fontsize=8)
         if c == 0:
             ax.set_ylabel("Δχ² / τ̄")
         ax.tick_params(labelsize=7, labelbottom=False)
@@ -102,11 +114,18 @@ def profiles_figure(result: IdentifyResult, path_stem: str | Path) -> list[Path]
         if moves.get(name):
             axp.legend(fontsize=6, loc="best", frameon=False)
     fig.suptitle(
-        f"{result.trial_id}: profile likelihoods on the exact simulator (Δχ² over τ̄ = {tau:.1f}; "
-        f"solid: 95 % pointwise corrected, dotted: naive, dashed: simultaneous)",
-        fontsize=10,
+        f"{result.trial_id}: profile likelihoods on the exact simulator, Δχ²/τ̄ (τ̄ = {tau:.1f}).\n"
+        "Lines: 95 % pointwise corrected (solid), naive (dotted), simultaneous (dashed); "
+        "shaded: corrected interval (darker: naive); dots: re-optimised points; star: minimum",
+        fontsize=8.5,
     )
-    fig.subplots_adjust(left=0.06, right=0.99, top=0.90, bottom=0.07, wspace=0.3)
+    fig.subplots_adjust(
+        left=0.06,
+        right=0.99,
+        top=1 - 0.55 / fig.get_figheight(),
+        bottom=0.6 / fig.get_figheight(),
+        wspace=0.3,
+    )
     return save_figure(fig, Path(path_stem), formats=("png",), close=True)
 
 

@@ -1,0 +1,328 @@
+"""Benchmark: coverage of the identification's 95 % intervals on synthetic trials, a
+deliberately unidentifiable setting, a `--data/--rig --bounds wide` trial, and speed.
+
+Run from the repository root: ``python benchmarks/bench_identify.py`` (``--n 20`` trials,
+``--jobs 2``; ``--skip-data`` without the CLI trial, ``--real tube1_t4`` to time all profiles
+of a recorded trial, ``--quick`` for a smoke run). Prints markdown tables and writes
+``results/identify.txt`` and ``results/identify_coverage.csv``.
+
+1. **Coverage**: ``--n`` synthetic trials (:mod:`etid.synthetic`: the exact simulator at
+   5·10⁻⁵ s, the lab's CSV format with its own rig file, AR(1) noise of correlation time
+   50 ms smoothed over 3 samples, encoder and flow quantisation), truths drawn around the
+   ``demo`` set inside Table 1's ranges, 6 s each (bursts and the end stop). The fits are
+   **not** run by the fitter: each identification starts from the truth perturbed by 0.2 %
+   of every bound range (the fitter is being improved in parallel; coverage is about the
+   intervals, not the global search), refines on the likelihood and profiles every free
+   parameter. Coverage = share of (trial, parameter) with verdict identifiable whose
+   corrected 95 % interval holds the truth (target ≥ 85 %); the naive interval's coverage
+   beside it shows the effect of the correction.
+2. **Unidentifiable by design**: trials of 1.5 s, before the tip reaches the end stop:
+   Lmax must not be called identifiable.
+3. **`--data F.csv --rig F.toml --bounds wide`**: one synthetic trial through the command
+   line (fitted first by the fitter, wide bounds), its intervals against its truth.
+4. **Speed**: wall time of all profiles per trial (``--jobs`` processes); with ``--real ID``
+   also a recorded trial from its saved fit (target ≤ 10 min on 2 cores, aim 3 min).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+RESULTS = Path(__file__).resolve().parent / "results"
+PERTURB_FRACTION = 2e-3
+
+
+def truth_set(rng: np.random.Generator):
+    """A truth around the demo set: free parameters scaled by up to ±25 % (Rsource, drag,
+    torque, taper) or shifted (thresholds, source), inside Table 1's ranges."""
+    from etid.model.registry import REGISTRY
+    from etid.parameter_sets import parameter_set
+
+    base = parameter_set("demo")
+    v = {}
+    for name, spread in (
+        ("Rsource", 0.2),
+        ("Kdrag", 0.25),
+        ("K2drag", 0.25),
+        ("Tau_coulomb", 0.25),
+        ("threshold_taper", 0.25),
+        ("ET_Res_ratio", 0.1),
+    ):
+        lo, hi = REGISTRY[name].bounds_for("table")
+        v[name] = float(np.clip(base[name] * (1 + spread * rng.uniform(-1, 1)), lo, hi))
+    v["Psource"] = float(base["Psource"] + rng.uniform(-1000.0, 3000.0))
+    v["PBA_static"] = float(base["PBA_static"] + rng.uniform(-1500.0, 1500.0))
+    v["PHalt_dyn"] = float(v["PBA_static"] - rng.uniform(1500.0, 3000.0))
+    v["Lmax"] = float(base["Lmax"] + rng.uniform(-0.03, 0.03))
+    return base.with_values(name="bench truth", **v)
+
+
+def make_trial(folder: Path, seed: int, duration_s: float):
+    """A synthetic trial (CSV, rig, truth) and the Trial read back from its CSV."""
+    from etid.data import read_recording
+    from etid.model.options import preset
+    from etid.synthetic import SyntheticSpec, write_trial
+
+    rng = np.random.default_rng(seed)
+    ps = truth_set(rng)
+    nu = {
+        "flow_gain": float(rng.uniform(0.8, 1.2)),
+        "P_offset": float(rng.uniform(-500.0, 500.0)),
+        "L_offset": float(rng.uniform(-0.05, -0.02)),
+        "t_start": float(rng.uniform(-0.1, -0.02)),
+    }
+    spec = SyntheticSpec(
+        params=ps,
+        options=preset("evtmod", compartments=2, split="supply_line"),
+        duration_s=duration_s,
+        seed=seed,
+        nuisance=nu,
+    )
+    files = write_trial(spec, folder / f"syn_{seed}_{duration_s:g}s")
+    return read_recording(files.csv, rig=files.rig), files
+
+
+def identify_synthetic(trial, files, options, jobs: int, seed: int):
+    """Identify a synthetic trial from its truth perturbed (see the module docstring)."""
+    from etid.fitting.options import FitOptions
+    from etid.fitting.problem import make_problem
+    from etid.identify.run import identify_problem
+    from etid.synthetic import truth_values
+
+    truth = truth_values(files.truth)
+    problem = make_problem(trial, FitOptions())
+    rng = np.random.default_rng(seed + 1)
+    start = {n: truth[n] for n in problem.decision_names}
+    for n in [*problem.free, "t_start"]:
+        lo, hi = problem.z_bounds([n])
+        z = problem.to_z(n, truth[n]) + PERTURB_FRACTION * (hi[0] - lo[0]) * rng.standard_normal()
+        start[n] = float(problem.from_z(n, float(np.clip(z, lo[0], hi[0]))))
+    t0 = time.perf_counter()
+    res = identify_problem(problem, start, options, key=f"bench-{seed}", jobs=jobs, progress=False)
+    return res, truth, time.perf_counter() - t0
+
+
+def coverage_rows(res, truth, setting: str) -> list[dict]:
+    rows = []
+    for row in res.parameters():
+        n = row["name"]
+        lo, hi = row["ci95"]
+        nlo, nhi = row["ci95_naive"]
+        b0, b1 = row["bounds"]
+        t = truth[n]
+        rows.append(
+            {
+                "setting": setting,
+                "trial": res.trial_id,
+                "parameter": n,
+                "truth": t,
+                "value": row["value"],
+                "lo": lo,
+                "hi": hi,
+                "verdict": row["verdict"],
+                "jagged": row["jagged"],
+                "covered": (b0 if lo is None else lo) <= t <= (b1 if hi is None else hi),
+                "covered_naive": (b0 if nlo is None else nlo) <= t <= (b1 if nhi is None else nhi),
+                "tau": res.noise["tau_pooled"],
+                "restarts": res.restarts,
+            }
+        )
+    return rows
+
+
+def data_trial(folder: Path, fast: bool) -> dict:
+    """One synthetic trial through ``etid identify --data --rig --bounds wide --json``."""
+    from etid.synthetic import truth_values
+
+    _, files = make_trial(folder, 777, 6.0)
+    cmd = [
+        sys.executable,
+        "-m",
+        "etid.cli",
+        "identify",
+        "--data",
+        str(files.csv),
+        "--rig",
+        str(files.rig),
+        "--bounds",
+        "wide",
+        "--json",
+        "--dir",
+        str(folder / "fits"),
+        "--no-figures",
+    ]
+    if fast:
+        cmd.append("--fast")
+    t0 = time.perf_counter()
+    out = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    wall = time.perf_counter() - t0
+    if out.returncode != 0:
+        return {"ok": False, "message": out.stderr.strip().splitlines()[-1:], "wall_s": wall}
+    d = json.loads(out.stdout)
+    truth = truth_values(files.truth)
+    rows = []
+    for p in d["parameters"]:
+        lo, hi = p["ci95"]
+        b0, b1 = p["bounds"]
+        t = truth[p["name"]]
+        rows.append(
+            {
+                "parameter": p["name"],
+                "truth": t,
+                "value": p["value"],
+                "ci95": [lo, hi],
+                "verdict": p["verdict"],
+                "covered": (b0 if lo is None else lo) <= t <= (b1 if hi is None else hi),
+            }
+        )
+    return {"ok": True, "rows": rows, "wall_s": wall}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--n", type=int, default=20)
+    ap.add_argument("--n-short", type=int, default=3)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--skip-data", action="store_true")
+    ap.add_argument("--real", help="also time all profiles of this recorded trial's saved fit")
+    ap.add_argument("--no-save", action="store_true")
+    args = ap.parse_args()
+
+    from etid import __version__
+    from etid.identify.result import IdentifyOptions
+
+    options = IdentifyOptions.quick() if args.quick else IdentifyOptions()
+    rows: list[dict] = []
+    walls: list[float] = []
+    lines = ["# identify benchmark", ""]
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        for i in range(args.n):
+            trial, files = make_trial(folder, 1000 + i, 6.0)
+            res, truth, wall = identify_synthetic(trial, files, options, args.jobs, 1000 + i)
+            walls.append(wall)
+            rows += coverage_rows(res, truth, "6 s")
+            ok = [r for r in rows if r["trial"] == res.trial_id and r["verdict"] == "identifiable"]
+            print(
+                f"trial {i + 1}/{args.n} {res.trial_id}: {wall:.0f} s, "
+                f"τ̄ {res.noise['tau_pooled']:.2f}, identifiable {len(ok)}, "
+                f"covered {sum(r['covered'] for r in ok)}",
+                flush=True,
+            )
+        for i in range(args.n_short):
+            trial, files = make_trial(folder, 2000 + i, 1.5)
+            res, truth, wall = identify_synthetic(trial, files, options, args.jobs, 2000 + i)
+            rows += coverage_rows(res, truth, "1.5 s (no end stop)")
+            print(f"short trial {res.trial_id}: Lmax {res.profiles['Lmax'].verdict}", flush=True)
+        data = None if args.skip_data else data_trial(folder, args.quick)
+    df = pd.DataFrame(rows)
+    long = df[df["setting"] == "6 s"]
+    ident = long[long["verdict"] == "identifiable"]
+    cov = ident["covered"].mean() if len(ident) else float("nan")
+    cov_naive = ident["covered_naive"].mean() if len(ident) else float("nan")
+    lines += [
+        f"Coverage on {args.n} synthetic 6 s trials (start: truth perturbed by "
+        f"{PERTURB_FRACTION:.1%} of each range; {'quick' if args.quick else 'default'} options):",
+        "",
+        "| what | value | target |",
+        "| --- | ---: | --- |",
+        f"| (trial, parameter) pairs called identifiable | {len(ident)} of {len(long)} | |",
+        f"| coverage of the truth by the corrected 95 % interval | {cov:.1%} | ≥ 85 % |",
+        f"| coverage by the naive interval (independent samples) | {cov_naive:.1%} | |",
+        f"| pooled τ̄ (median) | {long['tau'].median():.2f} | |",
+        f"| wall time per trial, all profiles ({args.jobs} processes), median | "
+        f"{np.median(walls):.0f} s | ≤ 600 s (aim 180 s) |",
+        f"| profiles restarted from a lower point (trials) | "
+        f"{int((long.groupby('trial')['restarts'].first() > 0).sum())} | |",
+        "",
+        "Per parameter (6 s trials):",
+        "",
+        "| parameter | identifiable | covered | naive covered | practically | flat | jagged |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for n, g in long.groupby("parameter", sort=False):
+        gi = g[g["verdict"] == "identifiable"]
+        lines.append(
+            f"| {n} | {len(gi)}/{len(g)} | {int(gi['covered'].sum())} | "
+            f"{int(gi['covered_naive'].sum())} | "
+            f"{int((g['verdict'] == 'practically_non_identifiable').sum())} | "
+            f"{int((g['verdict'] == 'structurally_non_identifiable').sum())} | "
+            f"{int(g['jagged'].sum())} |"
+        )
+    short = df[(df["setting"] != "6 s") & (df["parameter"] == "Lmax")]
+    lines += [
+        "",
+        "Unidentifiable by design (1.5 s, before the end stop): Lmax verdicts "
+        + ", ".join(f"{r.trial}: {r.verdict}" for r in short.itertuples())
+        + f" ({int((short['verdict'] != 'identifiable').sum())}/{len(short)} flagged).",
+    ]
+    if data is not None:
+        if data["ok"]:
+            cov_d = [r for r in data["rows"] if r["verdict"] == "identifiable"]
+            lines += [
+                "",
+                f"`etid identify --data F.csv --rig F.toml --bounds wide` ({data['wall_s']:.0f} s, "
+                "fit by the fitter first):",
+                "",
+                "| parameter | truth | value | 95 % | verdict | covered |",
+                "| --- | ---: | ---: | --- | --- | --- |",
+            ]
+            for r in data["rows"]:
+                lo, hi = r["ci95"]
+                lines.append(
+                    f"| {r['parameter']} | {r['truth']:.5g} | {r['value']:.5g} | "
+                    f"[{'open' if lo is None else f'{lo:.5g}'}, "
+                    f"{'open' if hi is None else f'{hi:.5g}'}] | {r['verdict']} | {r['covered']} |"
+                )
+            lines.append(
+                f"\nidentifiable and covered: {sum(r['covered'] for r in cov_d)}/{len(cov_d)}; "
+                f"all intervals covering: {sum(r['covered'] for r in data['rows'])}/"
+                f"{len(data['rows'])}"
+            )
+        else:
+            lines += ["", f"`--data` trial failed: {data['message']}"]
+    if args.real:
+        from etid.fitting.result import FitResult
+        from etid.identify.run import identify
+        from etid.paths import fits_dir
+        from etid.trials import load_trial
+
+        fit = FitResult.load(fits_dir() / f"{args.real}.json")
+        t0 = time.perf_counter()
+        res = identify(fit, load_trial(args.real), options, jobs=args.jobs, progress=False)
+        wall = time.perf_counter() - t0
+        lines += [
+            "",
+            f"All {len(res.profiles)} profiles of {args.real} from its saved fit: {wall:.0f} s "
+            f"wall ({args.jobs} processes; target ≤ 600 s, aim 180 s); {res.restarts} restart(s).",
+        ]
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    lines += [
+        "",
+        f"environment: {platform.processor() or platform.machine()}, {os.cpu_count()} logical "
+        f"CPUs, load average {load:.1f} at the end (the machine is shared); Python "
+        f"{platform.python_version()}; etid {__version__}; "
+        f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}",
+    ]
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if not args.no_save:
+        RESULTS.mkdir(exist_ok=True)
+        (RESULTS / "identify.txt").write_text(text)
+        df.to_csv(RESULTS / "identify_coverage.csv", index=False)
+
+
+if __name__ == "__main__":
+    main()
