@@ -43,6 +43,15 @@ RESULTS = Path(__file__).resolve().parent / "results"
 PERTURB_FRACTION = 2e-3
 
 
+def _bench_options():
+    from etid.identify.result import IdentifyOptions
+
+    return IdentifyOptions(refine_rounds=2, max_points=8, trf_nfev=8, nm_maxfev=200)
+
+
+BENCH_OPTIONS = None  # set in main (imports etid lazily)
+
+
 def truth_set(rng: np.random.Generator):
     """A truth around the demo set: free parameters scaled by up to ±25 % (Rsource, drag,
     torque, taper) or shifted (thresholds, source), inside Table 1's ranges."""
@@ -203,7 +212,10 @@ def main() -> None:
     from etid import __version__
     from etid.identify.result import IdentifyOptions
 
-    options = IdentifyOptions.quick() if args.quick else IdentifyOptions()
+    global BENCH_OPTIONS
+    BENCH_OPTIONS = _bench_options()
+
+    options = IdentifyOptions.quick() if args.quick else BENCH_OPTIONS
     rows: list[dict] = []
     walls: list[float] = []
     lines = ["# identify benchmark", ""]
@@ -234,7 +246,7 @@ def main() -> None:
     cov_naive = ident["covered_naive"].mean() if len(ident) else float("nan")
     lines += [
         f"Coverage on {args.n} synthetic 6 s trials (start: truth perturbed by "
-        f"{PERTURB_FRACTION:.1%} of each range; {'quick' if args.quick else 'default'} options):",
+        f"{PERTURB_FRACTION:.1%} of each range; options {options.to_dict()}):",
         "",
         "| what | value | target |",
         "| --- | ---: | --- |",

@@ -50,6 +50,8 @@ def _identify_options(args: argparse.Namespace):
         kw["max_points"] = args.points
     if args.fast or os.environ.get(ENV_FAST):
         return IdentifyOptions.quick(**kw)
+    if args.reduced:
+        return IdentifyOptions.reduced(**kw)
     return IdentifyOptions(**kw)
 
 
@@ -244,6 +246,11 @@ def add_parser(subparsers: Any, figures: ModuleType | None = None) -> argparse.A
     s.add_argument("--samples", type=int, help="base sample size of the sensitivity analysis")
     s.add_argument("--json", action="store_true", help="print the machine-readable summary only")
     s.add_argument("--fast", action="store_true", help="a quick look: few points")
+    s.add_argument(
+        "--reduced",
+        action="store_true",
+        help="fewer, cheaper points, sides stopped past the pointwise threshold (batches)",
+    )
     s.add_argument("--force", action="store_true", help="recompute even what is saved")
     s.add_argument("--refit", action="store_true", help="fit first even if a fit is saved")
     s.add_argument("--dir", help="folder of the fits (default: fits/, fits/one/, …/wide/)")

@@ -52,6 +52,8 @@ class ProfileOptions:
     rounds: int = 1
     trf_nfev: int = 10
     nm_maxfev: int = 300
+    follow_simultaneous: bool = True
+    """Follow a side past the simultaneous threshold (else past 1.2 × the pointwise one)."""
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -134,9 +136,12 @@ def _side(
         out.append((start[name], m.chi2, m.values, m.ordered))
         trail.append((z_new, m.values))
         z = z_new
-        if d > thr.simultaneous * 1.02 and d > thr.pointwise * 1.5:
-            break  # past both thresholds
-        target = thr.pointwise if d < thr.pointwise else thr.simultaneous
+        stop = thr.simultaneous * 1.02 if opts.follow_simultaneous else thr.pointwise * 1.2
+        if d > stop and d > thr.pointwise * 1.2:
+            break  # past the thresholds followed
+        target = (
+            thr.pointwise if d < thr.pointwise or not opts.follow_simultaneous else thr.simultaneous
+        )
         if d - d_prev < 0.1 * target:
             h = min(2 * h, h_max)
         d_prev = max(d, d_prev)
@@ -286,10 +291,24 @@ def plain_words(rec: ProfileRecord, unit: str = "") -> str:
             f"({rec.bounds[0]:.4g}–{rec.bounds[1]:.4g}{u}); the others absorb it.{jag}"
         )
     if rec.verdict == PRACTICAL:
+        i0 = int(np.argmin(rec.chi2))
+        pinned = [
+            side
+            for side, b in zip(("lower", "upper"), rec.bounds, strict=True)
+            if abs(rec.values[i0] - b) <= 1e-9 * max(1.0, abs(b))
+        ]
+        if len(rec.open_sides) == 1 and pinned == rec.open_sides:
+            side = pinned[0]
+            b = rec.bounds[0 if side == "lower" else 1]
+            other = f(hi if side == "lower" else lo)
+            return (
+                f"{rec.name}: pinned at its {side} bound {b:.4g}{u}: the data would take it "
+                f"further; within the bounds the 95 % interval ends at {other}{u}.{jag}"
+            )
         sides = " and ".join(rec.open_sides)
+        plural = "s" if len(rec.open_sides) > 1 else ""
         return (
-            f"{rec.name}: only bounded on one side or not at all: the 95 % interval "
-            f"[{f(lo)}, {f(hi)}]{u} is open at the {sides} end (the {sides} bound is within "
-            f"the threshold).{jag}"
+            f"{rec.name}: not bounded by the data at the {sides} end: the 95 % interval "
+            f"[{f(lo)}, {f(hi)}]{u} reaches the {sides} bound{plural}.{jag}"
         )
     return f"{rec.name}: identified, 95 % interval [{f(lo)}, {f(hi)}]{u}.{jag}"

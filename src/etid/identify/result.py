@@ -39,6 +39,9 @@ class IdentifyOptions:
     rounds: int = 1
     trf_nfev: int = 10
     nm_maxfev: int = 300
+    follow_simultaneous: bool = True
+    """Follow each side past the simultaneous threshold (else stop past the pointwise one;
+    the simultaneous interval's ends are then open where it was not reached)."""
     pair: bool = False
     """Also the two-parameter profile of the most correlated pair of free parameters."""
     pair_points: int = 7
@@ -50,7 +53,18 @@ class IdentifyOptions:
             rounds=self.rounds,
             trf_nfev=self.trf_nfev,
             nm_maxfev=self.nm_maxfev,
+            follow_simultaneous=self.follow_simultaneous,
         )
+
+    @classmethod
+    def reduced(cls, **kw: Any) -> IdentifyOptions:
+        """Fewer, cheaper points, each side stopped past the pointwise threshold
+        (``--reduced``: a batch of real trials on a shared machine)."""
+        base = dict(
+            refine_rounds=2, max_points=7, trf_nfev=6, nm_maxfev=150, follow_simultaneous=False
+        )
+        base.update(kw)
+        return cls(**base)
 
     @classmethod
     def quick(cls, **kw: Any) -> IdentifyOptions:

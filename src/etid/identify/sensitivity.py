@@ -3,9 +3,9 @@
 SALib's Sobol' (Saltelli sampling, first-order S1 and total-order ST indices) or Morris
 (μ*, σ) over the free parameters' Table 1 ranges, on the exact simulator at a 1 ms step
 (:func:`etid.model.exact.run_batch`, every sample in one parallel call), 8 s from rest. The
-stop threshold enters as the hysteresis gap PBA − PHalt ∈ [300 Pa, 46 kPa] (so that the
-stop threshold stays below the break-away one and inside its Table 1 range); the other
-parameters are the trial's rig values.
+stop threshold enters as the hysteresis gap PBA − PHalt ∈ [0.3, 15] kPa (so that the stop
+threshold stays below the break-away one and inside its Table 1 range, :data:`GAP_RANGE_PA`);
+the other parameters are those of the reference fit (its rig's known values).
 
 The four characteristics of the seed (§1.2), each a scalar of a simulated trajectory:
 
@@ -28,6 +28,7 @@ residual in units of the fit's noise level.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
@@ -48,7 +49,10 @@ DT_S = 1e-3
 DURATION_S = 8.0
 RECORD_EVERY = 10
 """Trajectory samples every 10 ms for the characteristics."""
-GAP_RANGE_PA = (300.0, 46000.0)
+GAP_RANGE_PA = (300.0, 15000.0)
+"""Hysteresis gap PBA − PHalt [Pa]: the fits' gaps are 0.5–13 kPa; Table 1 allows up to
+57 kPa, but a gap above ~15 kPa never stops a growing tip (a single run-out), which would
+only make the burst outputs a rare event."""
 BEHAVIOURS = ("bursts", "burst_size_mm", "p_oscillation_kPa", "diagonality", "loop_depth_kPa")
 LABELS = {
     "bursts": "bursts (count)",
@@ -248,7 +252,9 @@ def run(
             }
             continue
         if method == "sobol":
-            Si = sobol_analyze.analyze(spec, y, calc_second_order=False, seed=seed)
+            with warnings.catch_warnings():  # constant blocks are expected (e.g. no bursts)
+                warnings.simplefilter("ignore", UserWarning)
+                Si = sobol_analyze.analyze(spec, y, calc_second_order=False, seed=seed)
             keys = ("S1", "S1_conf", "ST", "ST_conf")
         else:
             Si = morris_analyze.analyze(spec, X, y, num_levels=4, seed=seed)

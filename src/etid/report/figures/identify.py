@@ -51,16 +51,16 @@ def profiles_figure(result: IdentifyResult, path_stem: str | Path) -> list[Path]
     names = list(result.profiles)
     ncol = min(5, max(1, len(names)))
     nrow = math.ceil(len(names) / ncol)
-    fig = Figure(figsize=(3.4 * ncol, 4.4 * nrow + 0.8))
-    gs = fig.add_gridspec(2 * nrow, ncol, height_ratios=[2.2, 1.0] * nrow, hspace=0.18)
+    fig = Figure(figsize=(3.4 * ncol, 5.0 * nrow + 0.9))
+    gs = fig.add_gridspec(3 * nrow, ncol, height_ratios=[2.2, 1.0, 0.6] * nrow, hspace=0.12)
     tau = float(result.thresholds["tau"])
     thr = result.thresholds
     moves = trade_offs(result)
     for k, name in enumerate(names):
         rec = result.profiles[name]
         r, c = divmod(k, ncol)
-        ax = fig.add_subplot(gs[2 * r, c])
-        axp = fig.add_subplot(gs[2 * r + 1, c], sharex=ax)
+        ax = fig.add_subplot(gs[3 * r, c])
+        axp = fig.add_subplot(gs[3 * r + 1, c], sharex=ax)
         f, unit = _scale(name)
         x = np.asarray(rec.values) * f
         d = (np.asarray(rec.chi2) - rec.chi2_ref) / tau
@@ -118,14 +118,11 @@ def profiles_figure(result: IdentifyResult, path_stem: str | Path) -> list[Path]
         "Lines: 95 % pointwise corrected (solid), naive (dotted), simultaneous (dashed); "
         "shaded: corrected interval (darker: naive); dots: re-optimised points; star: minimum",
         fontsize=8.5,
+        y=1 - 0.12 / fig.get_figheight(),
+        va="top",
     )
-    fig.subplots_adjust(
-        left=0.06,
-        right=0.99,
-        top=1 - 0.55 / fig.get_figheight(),
-        bottom=0.6 / fig.get_figheight(),
-        wspace=0.3,
-    )
+    h = fig.get_figheight()
+    fig.subplots_adjust(left=0.06, right=0.99, top=1 - 1.25 / h, bottom=0.1 / h, wspace=0.3)
     return save_figure(fig, Path(path_stem), formats=("png",), close=True)
 
 
