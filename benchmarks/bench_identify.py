@@ -44,9 +44,11 @@ PERTURB_FRACTION = 2e-3
 
 
 def _bench_options():
+    """The batch setting (``--reduced``): the machine is shared, and coverage is about the
+    pointwise intervals."""
     from etid.identify.result import IdentifyOptions
 
-    return IdentifyOptions(refine_rounds=2, max_points=8, trf_nfev=8, nm_maxfev=200)
+    return IdentifyOptions.reduced()
 
 
 BENCH_OPTIONS = None  # set in main (imports etid lazily)

@@ -19,7 +19,7 @@ from etid.constants import ENV_DATA_DIR, ENV_FAST
 pytestmark = pytest.mark.data
 
 NOTEBOOK_DIR = Path(__file__).resolve().parents[2] / "notebooks"
-NOTEBOOKS = ["01_trials.py", "02_fit.py"]
+NOTEBOOKS = ["01_trials.py", "02_fit.py", "03_identify.py"]
 KERNEL = "python3"
 TIMEOUT_S = 300
 
