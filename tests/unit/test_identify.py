@@ -266,3 +266,21 @@ def test_cochran_q_separates_agreeing_and_disagreeing_trials() -> None:
     y = np.array([1.0, 2.0, 3.0])
     disagree = across.cochran(y, y - 0.1, y + 0.1)
     assert disagree["p"] < 1e-6 and disagree["I2"] > 0.9
+
+
+def test_pair_profile_of_the_linear_model_is_its_quadratic_form() -> None:
+    from etid.identify.run import pair_profile
+
+    problem = ToyProblem("linear")
+    values, chi2 = _optimum(problem)
+    thr = noise.Thresholds(k=2, tau=1.0)
+    recs = [
+        prof.analyse(prof.profile(problem, n, values, chi2, thr), thr, chi2) for n in problem.free
+    ]
+    pr = pair_profile(problem, ("Kdrag", "K2drag"), values, *recs, IdentifyOptions(), 0.0)
+    x = problem.t
+    A = np.column_stack([x, x**2]) / problem.sigma["pressure"]
+    X, Y = np.meshgrid(pr.x, pr.y)
+    d = np.stack([X - values["Kdrag"], Y - values["K2drag"]], axis=-1)
+    expected = chi2 + np.einsum("...i,ij,...j->...", d, A.T @ A, d)
+    assert np.asarray(pr.chi2) == pytest.approx(expected, rel=1e-6, abs=1e-6)

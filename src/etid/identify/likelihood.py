@@ -133,6 +133,8 @@ class Likelihood:
         return out
 
     def z_bounds(self, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+        if not names:
+            return np.zeros(0), np.zeros(0)
         return self.problem.z_bounds(list(names))
 
     # ---- minimisation ----------------------------------------------------------------
