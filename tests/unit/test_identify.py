@@ -284,3 +284,23 @@ def test_pair_profile_of_the_linear_model_is_its_quadratic_form() -> None:
     d = np.stack([X - values["Kdrag"], Y - values["K2drag"]], axis=-1)
     expected = chi2 + np.einsum("...i,ij,...j->...", d, A.T @ A, d)
     assert np.asarray(pr.chi2) == pytest.approx(expected, rel=1e-6, abs=1e-6)
+
+
+def test_sensitivities_of_the_exact_simulator_agree_with_the_smooth_model() -> None:
+    """On the demo truth the exact simulator's central differences and the smooth model's
+    CasADi derivatives point the same way in data space."""
+    from etid.fitting.options import FitOptions
+    from etid.fitting.problem import make_problem
+    from etid.identify.local import smooth_check
+    from etid.parameter_sets import parameter_set
+    from etid.trials import load_trial
+
+    problem = make_problem(load_trial("demo"), FitOptions(t_end_s=2.0))
+    ps = parameter_set("demo")
+    values = {n: ps[n] for n in problem.free} | {n: ps.values[n] for n in problem.nuisance}
+    check = smooth_check(problem, values, smoothing=0.3)
+    assert set(check.cosine) == set(problem.free)
+    for name in ("Psource", "Rsource", "PBA_static", "Lmax"):
+        if np.isfinite(check.cosine[name]):
+            assert check.cosine[name] > 0.9, name
+    assert check.norm_ratio["Psource"] == pytest.approx(1.0, rel=0.2)

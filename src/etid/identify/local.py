@@ -48,6 +48,18 @@ class Direction:
 
 
 @dataclass
+class SmoothCheck:
+    """Exact-simulator sensitivities against the smooth model's CasADi derivatives, per free
+    parameter: the cosine of the two residual-sensitivity columns (1: same direction in data
+    space) and the ratio of their norms (smooth / exact), at ``smoothing``."""
+
+    smoothing: float
+    cosine: dict[str, float]
+    norm_ratio: dict[str, float]
+    wall_time_s: float
+
+
+@dataclass
 class LocalRecord:
     """The local analysis (see the module docstring): ``names`` of the decision variables,
     ``values`` at the optimum, ``stderr`` corrected and ``stderr_naive`` [physical units],
@@ -68,6 +80,8 @@ class LocalRecord:
     step_disagreement: dict[str, float] = field(default_factory=dict)
     se_z: dict[str, float] = field(default_factory=dict)
     """Corrected standard errors in z (the profiles' first steps)."""
+    smooth: SmoothCheck | None = None
+    """The sensitivities checked against the smooth model's CasADi derivatives."""
 
     def most_correlated_pair(self, among: list[str] | None = None) -> tuple[str, str, float]:
         """The pair with the largest |correlation| (restricted to ``among``)."""
@@ -178,3 +192,86 @@ def local_analysis(
         step_disagreement=dict(zip(names, disagreement.tolist(), strict=True)),
         se_z=dict(zip(names, se_z.tolist(), strict=True)),
     )
+
+
+def smooth_check(
+    problem: FitProblem,
+    values: Mapping[str, float],
+    smoothing: float = 0.3,
+    mode_time_constant_s: float = 1.5e-3,
+    max_step_s: float = 1e-3,
+) -> SmoothCheck:
+    """The check of :class:`SmoothCheck`: the smooth model (:mod:`etid.model.smooth`) is
+    integrated by RK4 (steps ≤ ``max_step_s``) to the data's sample times inside one CasADi
+    graph, and its sensor readings differentiated with respect to the free parameters by
+    algorithmic differentiation; the exact simulator's columns are central differences (the
+    local analysis's steps)."""
+    import time
+
+    import casadi as ca
+
+    from etid.model.registry import MODEL_INDEX
+    from etid.model.smooth import Smoothing, SmoothModel
+
+    t0 = time.perf_counter()
+    free = [n for n in problem.free if n in MODEL_INDEX]
+    model = SmoothModel(problem.model_options)
+    stage = Smoothing(smoothing, mode_time_constant_s)
+    p_num = problem.model_vector(values)
+    q = ca.MX.sym("q", len(free))
+    p = ca.MX(ca.DM(p_num))
+    for i, n in enumerate(free):
+        p[MODEL_INDEX[n]] = q[i]
+    F = model.rk4_function(stage, 1)
+    Y = model.output_function(stage, ("P_sensor", "f_source", "L", "L_dot"))
+    t_model = problem.t - float(values.get("t_start", 0.0))
+    x = model.initial_state(p)
+    t_now, outs = 0.0, []
+    for ti in t_model:
+        while t_now < ti - 1e-12:
+            h = min(max_step_s, ti - t_now)
+            x = F(x, p, h)
+            t_now += h
+        outs.append(Y(x, p))
+    out = ca.horzcat(*outs).T  # samples × 4
+    jac = ca.Function("J", [q], [ca.jacobian(ca.vec(out), q)])
+    q0 = np.array([values[n] for n in free], float)
+    Js = np.array(jac(q0))  # (4·N) × k, column-major blocks: P_sensor, f_source, L, L_dot
+    n = len(problem.t)
+    nu = {k: float(values.get(k, 0.0)) for k in ("flow_gain",)}
+    gain = nu["flow_gain"] if "flow_gain" in values else 1.0
+    blocks = {"pressure": (0, 1.0), "flow": (1, gain), "length": (2, 1.0), "speed": (3, 1.0)}
+    rows = []
+    for s in problem.fitted_signals():
+        j, g = blocks[s]
+        rows.append(Js[j * n : (j + 1) * n] * g / problem.sigma[s])
+    J_smooth = np.vstack(rows)
+    # dvalue/dz of each free parameter, to compare with the exact columns in z
+    dvdz = np.array(
+        [values[m] if REGISTRY[m].scale == "log" else REGISTRY[m].magnitude for m in free]
+    )
+    J_smooth = J_smooth * dvdz
+    names = list(problem.decision_names)
+    zlo, zhi = problem.z_bounds(names)
+    z0 = np.array([problem.to_z(m, values[m]) for m in names], float)
+    fixed = {k: v for k, v in values.items() if k not in names}
+
+    def fun(z: np.ndarray) -> np.ndarray:
+        v = {**fixed, **{m: float(problem.from_z(m, z[i])) for i, m in enumerate(names)}}
+        return problem.residuals(v, weighted=False)
+
+    span = zhi - zlo
+    h = np.full(len(z0), STEP_Z)
+    for _ in range(3):
+        J = central_jacobian(fun, z0, h, zlo, zhi)
+        h = np.clip(
+            JACOBIAN_KAPPA / np.maximum(np.linalg.norm(J, axis=0), 1e-300), 1e-7 * span, 0.03 * span
+        )
+    J_exact = central_jacobian(fun, z0, h, zlo, zhi)[:, [names.index(m) for m in free]]
+    cos, ratio = {}, {}
+    for i, m in enumerate(free):
+        a, b = J_exact[:, i], J_smooth[:, i]
+        na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+        cos[m] = float(a @ b / (na * nb)) if na > 0 and nb > 0 else float("nan")
+        ratio[m] = nb / na if na > 0 else float("nan")
+    return SmoothCheck(smoothing, cos, ratio, time.perf_counter() - t0)

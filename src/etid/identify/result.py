@@ -42,6 +42,8 @@ class IdentifyOptions:
     follow_simultaneous: bool = True
     """Follow each side past the simultaneous threshold (else stop past the pointwise one;
     the simultaneous interval's ends are then open where it was not reached)."""
+    smooth_check: bool = True
+    """Check the exact simulator's sensitivities against the smooth model's derivatives."""
     pair: bool = False
     """Also the two-parameter profile of the most correlated pair of free parameters."""
     pair_points: int = 7
@@ -69,7 +71,14 @@ class IdentifyOptions:
     @classmethod
     def quick(cls, **kw: Any) -> IdentifyOptions:
         """A quick look (``--fast``, ``$ETID_FAST``): few points, short inner optimisations."""
-        base = dict(refine_rounds=1, max_points=4, trf_nfev=8, nm_maxfev=150, pair_points=3)
+        base = dict(
+            refine_rounds=1,
+            max_points=4,
+            trf_nfev=8,
+            nm_maxfev=150,
+            pair_points=3,
+            smooth_check=False,
+        )
         base.update(kw)
         return cls(**base)
 
@@ -87,7 +96,7 @@ class IdentifyOptions:
     def profile_digest(self) -> str:
         """Digest of what shapes a profile (not which parameters are asked for)."""
         d = self.to_dict()
-        for k in ("params", "nuisance", "pair", "pair_points"):
+        for k in ("params", "nuisance", "pair", "pair_points", "smooth_check"):
             d.pop(k)
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 

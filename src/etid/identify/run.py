@@ -233,6 +233,8 @@ def identify_problem(
         f"{thr.simultaneous:.1f} (simultaneous)"
     )
     loc = local.local_analysis(problem, optimum, nc.tau_pooled)
+    if options.smooth_check:
+        _check_smooth(problem, optimum, loc, say)
 
     result = IdentifyResult(
         trial_id=problem.trial.id,
@@ -293,6 +295,8 @@ def identify_problem(
         nc = noise.correction(lik.blocks(result.optimum))
         thr = noise.Thresholds(len(problem.decision_names), nc.tau_pooled)
         loc = local.local_analysis(problem, result.optimum, nc.tau_pooled)
+        if options.smooth_check:
+            _check_smooth(problem, result.optimum, loc, say)
         result.noise, result.thresholds, result.local = nc.to_dict(), thr.to_dict(), loc
         result.chi2_ref, result.best = result.chi2_opt, dict(result.optimum)
     result.profiles = {n: result.profiles[n] for n in names if n in result.profiles} | {
@@ -313,6 +317,22 @@ def identify_problem(
     if out is not None:
         result.save(out)
     return result
+
+
+def _check_smooth(
+    problem: FitProblem, values: dict[str, float], loc: local.LocalRecord, say: Callable
+) -> None:
+    """Fill ``loc.smooth`` (:func:`etid.identify.local.smooth_check`), or say why not."""
+    try:
+        loc.smooth = local.smooth_check(problem, values)
+    except (RuntimeError, ValueError) as exc:  # CasADi failed on this model
+        say(f"smooth-model check skipped: {' '.join(str(exc).split())[:200]}")
+        return
+    worst = min(loc.smooth.cosine.items(), key=lambda kv: kv[1])
+    say(
+        f"sensitivities: exact simulator vs smooth model (CasADi, smoothing "
+        f"{loc.smooth.smoothing:g}): lowest cosine {worst[1]:.3f} ({worst[0]})"
+    )
 
 
 def restart_tolerance(thr: noise.Thresholds) -> float:

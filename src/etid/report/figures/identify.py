@@ -255,9 +255,18 @@ def page_markdown(result: IdentifyResult, figures: dict[str, str]) -> str:
         lines.append(f"- most correlated free pair: {a} and {b}, r = {r:+.2f}")
         worst = max(result.local.step_disagreement.items(), key=lambda kv: kv[1])
         lines.append(
-            "- sensitivities at steps 1e-2 and 1e-3 (z) disagree by up to "
+            "- sensitivities at the adaptive steps and a tenth of them disagree by up to "
             f"{worst[1]:.0%} of the column norm ({worst[0]}): the hybrid model's switching"
         )
+        sm = result.local.smooth
+        if sm is not None:
+            lines.append(
+                f"- the exact simulator's sensitivities against the smooth model's CasADi "
+                f"derivatives (smoothing {sm.smoothing:g}): cosine "
+                + ", ".join(f"{k} {v:.3f}" for k, v in sm.cosine.items())
+                + "; norm ratio (smooth/exact) "
+                + ", ".join(f"{k} {v:.2f}" for k, v in sm.norm_ratio.items())
+            )
     lines += ["", "## Figures", ""]
     lines += [f"![{k}]({v})" for k, v in figures.items()]
     return "\n".join(lines) + "\n"
