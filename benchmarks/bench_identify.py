@@ -220,6 +220,7 @@ def main() -> None:
     options = IdentifyOptions.quick() if args.quick else BENCH_OPTIONS
     rows: list[dict] = []
     walls: list[float] = []
+    cpus: list[float] = []
     lines = ["# identify benchmark", ""]
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
@@ -227,6 +228,7 @@ def main() -> None:
             trial, files = make_trial(folder, 1000 + i, 6.0)
             res, truth, wall = identify_synthetic(trial, files, options, args.jobs, 1000 + i)
             walls.append(wall)
+            cpus.append(res.cpu_time_s)
             rows += coverage_rows(res, truth, "6 s")
             ok = [r for r in rows if r["trial"] == res.trial_id and r["verdict"] == "identifiable"]
             print(
@@ -258,6 +260,8 @@ def main() -> None:
         f"| pooled τ̄ (median) | {long['tau'].median():.2f} | |",
         f"| wall time per trial, all profiles ({args.jobs} processes), median | "
         f"{np.median(walls):.0f} s | ≤ 600 s (aim 180 s) |",
+        f"| CPU time per trial (refinement + all profiles), median; ÷ 2 = wall on an idle "
+        f"2-core machine | {np.median(cpus):.0f} s (÷ 2: {np.median(cpus) / 2:.0f} s) | |",
         f"| profiles restarted from a lower point (trials) | "
         f"{int((long.groupby('trial')['restarts'].first() > 0).sum())} | |",
         "",
@@ -314,13 +318,16 @@ def main() -> None:
         from etid.trials import load_trial
 
         fit = FitResult.load(fits_dir() / f"{args.real}.json")
+        real_options = IdentifyOptions()
         t0 = time.perf_counter()
-        res = identify(fit, load_trial(args.real), options, jobs=args.jobs, progress=False)
+        res = identify(fit, load_trial(args.real), real_options, jobs=args.jobs, progress=False)
         wall = time.perf_counter() - t0
         lines += [
             "",
-            f"All {len(res.profiles)} profiles of {args.real} from its saved fit: {wall:.0f} s "
-            f"wall ({args.jobs} processes; target ≤ 600 s, aim 180 s); {res.restarts} restart(s).",
+            f"All {len(res.profiles)} profiles of {args.real} from its saved fit, default "
+            f"options: {wall:.0f} s wall ({args.jobs} processes; target ≤ 600 s, aim 180 s), "
+            f"{res.cpu_time_s:.0f} s CPU (÷ 2: {res.cpu_time_s / 2:.0f} s); "
+            f"{res.restarts} restart(s).",
         ]
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     lines += [

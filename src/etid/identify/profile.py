@@ -88,6 +88,8 @@ class ProfileRecord:
     intervals are taken relative to its own minimum and the words say so."""
     nfev: int = 0
     wall_time_s: float = 0.0
+    cpu_time_s: float = 0.0
+    """CPU time of the process that computed it (independent of the machine's load)."""
 
 
 def _side(
@@ -161,6 +163,7 @@ def profile(
     local corrected standard error in z that sets the first step."""
     opts = options or ProfileOptions()
     t0 = time.perf_counter()
+    c0 = time.process_time()
     lik = Likelihood(problem, held=(name,))
     zlo, zhi = problem.z_bounds([name])
     span = float(zhi[0] - zlo[0])
@@ -184,6 +187,7 @@ def profile(
         ordered=[bool(x[3]) for x in pts],
         nfev=nfev,
         wall_time_s=time.perf_counter() - t0,
+        cpu_time_s=time.process_time() - c0,
     )
     return rec
 

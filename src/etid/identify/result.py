@@ -153,9 +153,15 @@ class IdentifyResult(SavedResult):
     profiles: dict[str, ProfileRecord] = field(default_factory=dict)
     pair: PairRecord | None = None
     refine_nfev: int = 0
+    chi2_fit_ml: float = float("nan")
+    """χ² of the fit's values at the re-estimated noise levels (comparable with ``chi2_ref``:
+    the fit's point lies inside the corrected simultaneous region when the difference is below
+    that threshold)."""
     restarts: int = 0
     """Times the profiles restarted from a lower point one of them found."""
     wall_time_s: float = 0.0
+    cpu_time_s: float = 0.0
+    """CPU time: the refinement and local analysis in this process plus every profile's."""
     version: dict[str, Any] = field(default_factory=dict)
     created: str = ""
 

@@ -202,6 +202,7 @@ def identify_problem(
     names what was started from (a fit's checksum); ``out``: the result file, written after
     every profile, and read first to reuse what it holds for the same key and options."""
     t_all = time.perf_counter()
+    c_all = time.process_time()
     options = options or IdentifyOptions()
     say = say or (lambda _m: None)
     lik = Likelihood(problem)
@@ -260,6 +261,7 @@ def identify_problem(
         local=loc,
         profiles={},
         refine_nfev=int(nfev),
+        chi2_fit_ml=float(lik.chi2(fit_values)),
         version=code_version(),
         created=datetime.now(UTC).isoformat(timespec="seconds"),
     )
@@ -314,6 +316,12 @@ def identify_problem(
     result.wall_time_s = float(
         (previous.wall_time_s if previous is not None else 0.0) + time.perf_counter() - t_all
     )
+    in_workers = n_workers_used(jobs, scheduler, len(names))
+    result.cpu_time_s = float(
+        (previous.cpu_time_s if previous is not None else 0.0)
+        + (time.process_time() - c_all)
+        + (sum(r.cpu_time_s for r in result.profiles.values()) if in_workers else 0.0)
+    )
     if out is not None:
         result.save(out)
     return result
@@ -333,6 +341,11 @@ def _check_smooth(
         f"sensitivities: exact simulator vs smooth model (CasADi, smoothing "
         f"{loc.smooth.smoothing:g}): lowest cosine {worst[1]:.3f} ({worst[0]})"
     )
+
+
+def n_workers_used(jobs: int | None, scheduler: str | None, n: int) -> bool:
+    """Whether profiles run in other processes (their CPU time is then added)."""
+    return bool(scheduler) or max(1, min(jobs or (os.cpu_count() or 1), n)) > 1
 
 
 def restart_tolerance(thr: noise.Thresholds) -> float:
@@ -424,9 +437,9 @@ def summary(result: IdentifyResult) -> str:
     lines = [
         f"[[etid identify: {result.trial_id}]]",
         f"  likelihood  {result.likelihood}",
-        f"  χ²          fit {result.chi2_fit:.6g} → refined {result.chi2_opt:.6g}; lowest "
+        f"  χ²          fit {result.chi2_fit_ml:.6g} → refined {result.chi2_opt:.6g}; lowest "
         f"seen {result.chi2_ref:.6g} ({result.n_data} samples, {len(result.estimated)} "
-        "variables)",
+        "variables; noise levels re-estimated)",
         "  noise       "
         + ", ".join(
             f"{s}: τ {nc['tau'][s]:.1f} (N_eff {nc['n_effective'][s]:.0f})" for s in nc["tau"]

@@ -203,7 +203,8 @@ def page_markdown(result: IdentifyResult, figures: dict[str, str]) -> str:
         f"# Identifiability of {result.trial_id}",
         "",
         f"Fit `{result.fit_file}` (checksum {result.fit_sha256[:12]}…). Likelihood: "
-        f"{result.likelihood}. χ² at the fit {result.chi2_fit:.1f}, after refinement "
+        f"{result.likelihood}. χ² at the fit's values {result.chi2_fit:.1f} (the fit's noise "
+        f"levels), {result.chi2_fit_ml:.1f} (re-estimated ones); after refinement "
         f"{result.chi2_opt:.1f}, lowest seen {result.chi2_ref:.1f} ({result.n_data} samples, "
         f"{len(result.estimated)} variables; {result.restarts} restart(s) of the profiles).",
         "",
