@@ -304,3 +304,26 @@ def test_sensitivities_of_the_exact_simulator_agree_with_the_smooth_model() -> N
         if np.isfinite(check.cosine[name]):
             assert check.cosine[name] > 0.9, name
     assert check.norm_ratio["Psource"] == pytest.approx(1.0, rel=0.2)
+
+
+def test_profiles_on_a_dask_cluster_are_saved_as_they_finish(tmp_path) -> None:
+    """The same profiles from a Dask cluster as in-process (worker processes, the default
+    engine, take ~20 s to start here: the benchmark and the real runs exercise them)."""
+    from etid.identify.run import _profile_task, _run_profiles
+
+    res = _toy_result(tmp_path)
+    problem = ToyProblem("linear")
+    thr = noise.Thresholds(k=2, tau=1.0)
+    popts = IdentifyOptions(nm_maxfev=100).profile_options()
+    tasks = [(problem, n, res.optimum, res.chi2_opt, thr, None, popts) for n in problem.free]
+    expected = {t[1]: _profile_task(*t) for t in tasks}
+    res.profiles = {}
+    out = tmp_path / "toy.identify.json"
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False) as cluster:
+        _run_profiles(tasks, res, thr, out, None, cluster.scheduler_address, False, 2)
+    assert set(res.profiles) == set(problem.free)
+    for n, rec in expected.items():
+        assert res.profiles[n].values == pytest.approx(rec.values)
+    assert set(IdentifyResult.load(out).profiles) == set(problem.free)

@@ -87,6 +87,8 @@ def long_table(results: Sequence[IdentifyResult]) -> pd.DataFrame:
                     "verdict": row["verdict"],
                     "jagged": row["jagged"],
                     "tau": r.noise.get("tau_pooled", np.nan),
+                    "b_lo": row["bounds"][0],
+                    "b_hi": row["bounds"][1],
                 }
             )
     return pd.DataFrame(rows)
@@ -111,20 +113,25 @@ def cochran(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> dict[str, flo
 
 
 def agreement_table(results: Sequence[IdentifyResult]) -> pd.DataFrame:
-    """Per tube and parameter with ≥ 2 identifiable trials: do they agree within their
-    intervals (Cochran's Q, p, I²; the module docstring), and the spread of the values."""
+    """Per tube and parameter: the values, ``common`` — the intersection of every trial's
+    corrected interval (an open end at its bound; "none": no one value fits all the tube's
+    trials) — and, with ≥ 2 identifiable trials, Cochran's Q, p, I² (the module docstring)."""
     df = long_table(results)
     rows = []
     if df.empty:
         return pd.DataFrame(rows)
     for (group, name), g in df.groupby(["group", "parameter"], sort=True):
         ok = g[(g["verdict"] == IDENTIFIABLE) & g["lo"].notna() & g["hi"].notna()]
+        b0, b1 = g["b_lo"].min(), g["b_hi"].max()
+        lo_all = g["lo"].fillna(b0).max()
+        hi_all = g["hi"].fillna(b1).min()
         row = {
             "group": group,
             "parameter": name,
             "trials": len(g),
             "identifiable": len(ok),
             "values": ", ".join(f"{v:.4g}" for v in g["value"]),
+            "common": f"[{lo_all:.4g}, {hi_all:.4g}]" if lo_all <= hi_all else "none",
         }
         if len(ok) >= 2:
             c = cochran(ok["value"].to_numpy(), ok["lo"].to_numpy(), ok["hi"].to_numpy())
