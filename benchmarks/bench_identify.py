@@ -209,6 +209,13 @@ def main() -> None:
     ap.add_argument("--skip-data", action="store_true")
     ap.add_argument("--real", help="also time all profiles of this recorded trial's saved fit")
     ap.add_argument("--no-save", action="store_true")
+    ap.add_argument("--seed0", type=int, default=1000, help="first trial's seed")
+    ap.add_argument("--tag", default="", help="rows go to results/identify_coverage<tag>.csv")
+    ap.add_argument(
+        "--report",
+        action="store_true",
+        help="only write the report from every results/identify_coverage*.csv",
+    )
     args = ap.parse_args()
 
     from etid import __version__
@@ -224,12 +231,20 @@ def main() -> None:
     lines = ["# identify benchmark", ""]
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        for i in range(args.n):
-            trial, files = make_trial(folder, 1000 + i, 6.0)
-            res, truth, wall = identify_synthetic(trial, files, options, args.jobs, 1000 + i)
+        rows_path = RESULTS / f"identify_coverage{args.tag}.csv"
+        for i in range(0 if args.report else args.n):
+            seed = args.seed0 + i
+            trial, files = make_trial(folder, seed, 6.0)
+            res, truth, wall = identify_synthetic(trial, files, options, args.jobs, seed)
             walls.append(wall)
             cpus.append(res.cpu_time_s)
-            rows += coverage_rows(res, truth, "6 s")
+            rows += [
+                {**r, "wall_s": wall, "cpu_s": res.cpu_time_s}
+                for r in coverage_rows(res, truth, "6 s")
+            ]
+            if not args.no_save:  # every trial as it finishes (a batch may be split)
+                RESULTS.mkdir(exist_ok=True)
+                pd.DataFrame(rows).to_csv(rows_path, index=False)
             ok = [r for r in rows if r["trial"] == res.trial_id and r["verdict"] == "identifiable"]
             print(
                 f"trial {i + 1}/{args.n} {res.trial_id}: {wall:.0f} s, "
@@ -237,13 +252,29 @@ def main() -> None:
                 f"covered {sum(r['covered'] for r in ok)}",
                 flush=True,
             )
-        for i in range(args.n_short):
+        for i in range(0 if args.report else args.n_short):
             trial, files = make_trial(folder, 2000 + i, 1.5)
             res, truth, wall = identify_synthetic(trial, files, options, args.jobs, 2000 + i)
-            rows += coverage_rows(res, truth, "1.5 s (no end stop)")
+            rows += [
+                {**r, "wall_s": wall, "cpu_s": res.cpu_time_s}
+                for r in coverage_rows(res, truth, "1.5 s (no end stop)")
+            ]
             print(f"short trial {res.trial_id}: Lmax {res.profiles['Lmax'].verdict}", flush=True)
-        data = None if args.skip_data else data_trial(folder, args.quick)
-    df = pd.DataFrame(rows)
+            if not args.no_save:
+                pd.DataFrame(rows).to_csv(rows_path, index=False)
+        data = None if (args.skip_data or args.report) else data_trial(folder, args.quick)
+        if data is not None and not args.no_save:
+            (RESULTS / f"identify_data{args.tag}.json").write_text(json.dumps(data, indent=1))
+    if args.report:
+        frames = [pd.read_csv(p) for p in sorted(RESULTS.glob("identify_coverage*.csv"))]
+        df = pd.concat(frames, ignore_index=True).drop_duplicates(["setting", "trial", "parameter"])
+        per_trial = df[df["setting"] == "6 s"].groupby("trial").first()
+        walls, cpus = list(per_trial["wall_s"]), list(per_trial["cpu_s"])
+        args.n = len(per_trial)
+        for p in sorted(RESULTS.glob("identify_data*.json")):
+            data = json.loads(p.read_text())
+    else:
+        df = pd.DataFrame(rows)
     long = df[df["setting"] == "6 s"]
     ident = long[long["verdict"] == "identifiable"]
     cov = ident["covered"].mean() if len(ident) else float("nan")
@@ -311,7 +342,7 @@ def main() -> None:
             )
         else:
             lines += ["", f"`--data` trial failed: {data['message']}"]
-    if args.real:
+    if args.real and not args.report:
         from etid.fitting.result import FitResult
         from etid.identify.run import identify
         from etid.paths import fits_dir
@@ -342,7 +373,6 @@ def main() -> None:
     if not args.no_save:
         RESULTS.mkdir(exist_ok=True)
         (RESULTS / "identify.txt").write_text(text)
-        df.to_csv(RESULTS / "identify_coverage.csv", index=False)
 
 
 if __name__ == "__main__":
