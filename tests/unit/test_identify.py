@@ -327,3 +327,14 @@ def test_profiles_on_a_dask_cluster_are_saved_as_they_finish(tmp_path) -> None:
     for n, rec in expected.items():
         assert res.profiles[n].values == pytest.approx(rec.values)
     assert set(IdentifyResult.load(out).profiles) == set(problem.free)
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["identify", "--help"]])
+def test_help_lists_identify(argv, capsys) -> None:
+    from etid.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "identify" in out and "95 % intervals" in out.replace("\n", " ") or "--sensitivity" in out

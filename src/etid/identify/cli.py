@@ -222,7 +222,7 @@ def add_parser(subparsers: Any, figures: ModuleType | None = None) -> argparse.A
 
     s = subparsers.add_parser(
         "identify",
-        help="profile likelihoods, 95 % intervals, verdicts and trade-offs of a fit",
+        help="profile likelihoods, 95 %% intervals, verdicts and trade-offs of a fit",
         description="Profile likelihoods of a saved fit (or of a new one): intervals, "
         "identifiability verdicts and the trade-offs between parameters.",
     )
