@@ -329,12 +329,15 @@ def test_profiles_on_a_dask_cluster_are_saved_as_they_finish(tmp_path) -> None:
     assert set(IdentifyResult.load(out).profiles) == set(problem.free)
 
 
-@pytest.mark.parametrize("argv", [["--help"], ["identify", "--help"]])
-def test_help_lists_identify(argv, capsys) -> None:
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [(["--help"], "95 % intervals"), (["identify", "--help"], "--sensitivity")],
+)
+def test_help_lists_identify(argv, expected, capsys) -> None:
     from etid.cli import main
 
     with pytest.raises(SystemExit) as exc:
         main(argv)
     assert exc.value.code == 0
-    out = capsys.readouterr().out
-    assert "identify" in out and "95 % intervals" in out.replace("\n", " ") or "--sensitivity" in out
+    out = " ".join(capsys.readouterr().out.split())
+    assert "identify" in out and expected in out
