@@ -108,6 +108,7 @@ def identify_synthetic(trial, files, options, jobs: int, seed: int):
     """Identify a synthetic trial from its truth perturbed (see the module docstring)."""
     from etid.fitting.options import FitOptions
     from etid.fitting.problem import make_problem
+    from etid.identify.likelihood import Likelihood
     from etid.identify.run import identify_problem
     from etid.synthetic import truth_values
 
@@ -121,7 +122,11 @@ def identify_synthetic(trial, files, options, jobs: int, seed: int):
         start[n] = float(problem.from_z(n, float(np.clip(z, lo[0], hi[0]))))
     t0 = time.perf_counter()
     res = identify_problem(problem, start, options, key=f"bench-{seed}", jobs=jobs, progress=False)
-    return res, truth, time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    problem.sigma.update(res.sigma)  # the likelihood's (re-estimated) noise levels
+    chi2_truth = Likelihood(problem).chi2(truth)
+    truth = {**truth, "_delta_truth": (chi2_truth - res.chi2_ref) / res.noise["tau_pooled"]}
+    return res, truth, wall
 
 
 def coverage_rows(res, truth, setting: str) -> list[dict]:
@@ -147,6 +152,7 @@ def coverage_rows(res, truth, setting: str) -> list[dict]:
                 "covered_naive": (b0 if nlo is None else nlo) <= t <= (b1 if nhi is None else nhi),
                 "tau": res.noise["tau_pooled"],
                 "restarts": res.restarts,
+                "delta_truth": truth.get("_delta_truth", float("nan")),
             }
         )
     return rows
@@ -232,6 +238,19 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         rows_path = RESULTS / f"identify_coverage{args.tag}.csv"
+        for i in range(0 if args.report else args.n_short):
+            trial, files = make_trial(folder, 2000 + i, 1.5)
+            res, truth, wall = identify_synthetic(trial, files, options, args.jobs, 2000 + i)
+            rows += [
+                {**r, "wall_s": wall, "cpu_s": res.cpu_time_s}
+                for r in coverage_rows(res, truth, "1.5 s (no end stop)")
+            ]
+            print(f"short trial {res.trial_id}: Lmax {res.profiles['Lmax'].verdict}", flush=True)
+            if not args.no_save:
+                pd.DataFrame(rows).to_csv(rows_path, index=False)
+        data = None if (args.skip_data or args.report) else data_trial(folder, args.quick)
+        if data is not None and not args.no_save:
+            (RESULTS / f"identify_data{args.tag}.json").write_text(json.dumps(data, indent=1))
         for i in range(0 if args.report else args.n):
             seed = args.seed0 + i
             trial, files = make_trial(folder, seed, 6.0)
@@ -252,19 +271,6 @@ def main() -> None:
                 f"covered {sum(r['covered'] for r in ok)}",
                 flush=True,
             )
-        for i in range(0 if args.report else args.n_short):
-            trial, files = make_trial(folder, 2000 + i, 1.5)
-            res, truth, wall = identify_synthetic(trial, files, options, args.jobs, 2000 + i)
-            rows += [
-                {**r, "wall_s": wall, "cpu_s": res.cpu_time_s}
-                for r in coverage_rows(res, truth, "1.5 s (no end stop)")
-            ]
-            print(f"short trial {res.trial_id}: Lmax {res.profiles['Lmax'].verdict}", flush=True)
-            if not args.no_save:
-                pd.DataFrame(rows).to_csv(rows_path, index=False)
-        data = None if (args.skip_data or args.report) else data_trial(folder, args.quick)
-        if data is not None and not args.no_save:
-            (RESULTS / f"identify_data{args.tag}.json").write_text(json.dumps(data, indent=1))
     if args.report:
         frames = [pd.read_csv(p) for p in sorted(RESULTS.glob("identify_coverage*.csv"))]
         df = pd.concat(frames, ignore_index=True).drop_duplicates(["setting", "trial", "parameter"])
@@ -295,6 +301,12 @@ def main() -> None:
         f"2-core machine | {np.median(cpus):.0f} s (÷ 2: {np.median(cpus) / 2:.0f} s) | |",
         f"| profiles restarted from a lower point (trials) | "
         f"{int((long.groupby('trial')['restarts'].first() > 0).sum())} | |",
+        f"| trials whose truth the likelihood itself excludes (Δχ²(truth)/τ̄ > 3.84) | "
+        f"{int((long.groupby('trial')['delta_truth'].first() > 3.84).sum())} of "
+        f"{int(long.groupby('trial')['delta_truth'].first().notna().sum())} with the check | |",
+        f"| trials where the search missed a point better than its optimum "
+        f"(Δχ²(truth) < 0) | "
+        f"{int((long.groupby('trial')['delta_truth'].first() < 0).sum())} | |",
         "",
         "Per parameter (6 s trials):",
         "",

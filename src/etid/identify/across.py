@@ -45,7 +45,8 @@ def _fmt(v: float | None) -> str:
 
 def verdict_table(results: Sequence[IdentifyResult]) -> pd.DataFrame:
     """Parameter × trial: ``verdict [lo, hi]`` (corrected pointwise 95 %; · an open end; J a
-    jagged profile), and a count of identifiable trials per parameter."""
+    jagged profile; M the lowest χ² known lies outside the interval: another basin), and a
+    count of identifiable trials per parameter."""
     names: list[str] = []
     for r in results:
         names += [n for n in r.profiles if n not in names]
@@ -59,7 +60,7 @@ def verdict_table(results: Sequence[IdentifyResult]) -> pd.DataFrame:
                 row[r.trial_id] = ""
                 continue
             lo, hi = rec.ci.get("pointwise", [None, None])
-            jag = " J" if rec.jagged else ""
+            jag = (" J" if rec.jagged else "") + (" M" if rec.missed_best else "")
             row[r.trial_id] = f"{SHORT.get(rec.verdict, rec.verdict)} [{_fmt(lo)}, {_fmt(hi)}]{jag}"
             k += rec.verdict == IDENTIFIABLE
         row["identifiable_in"] = f"{k}/{sum(n in r.profiles for r in results)}"

@@ -82,6 +82,9 @@ class ProfileRecord:
     jagged: bool = False
     max_drop: float = 0.0
     chi2_ref: float = float("nan")
+    missed_best: bool = False
+    """The lowest point known (found by another profile) lies outside this profile's
+    corrected interval: the profile followed another basin (multimodal likelihood)."""
     offset: float = 0.0
     """How far the profile's own minimum stays above the lowest χ² known (its inner
     optimisations did not come back down to it); when above the restart tolerance its
@@ -284,6 +287,11 @@ def plain_words(rec: ProfileRecord, unit: str = "") -> str:
         return "open" if v is None else f"{v:.4g}"
 
     jag = " The profile is jagged (mode switching): read it with care." if rec.jagged else ""
+    if rec.missed_best:
+        jag += (
+            " The lowest χ² found (by another profile) lies outside this interval: the "
+            "likelihood has another basin, and this profile followed the first."
+        )
     if rec.chi2_ref > min(rec.chi2) - 1e-9 and rec.offset > 0:
         jag += (
             f" Its re-optimisations stayed {rec.offset:.3g} above the lowest χ² found: the "

@@ -184,6 +184,7 @@ class IdentifyResult(SavedResult):
                     "ci95_naive": _ends(rec.ci.get("pointwise_naive")),
                     "ci95_simultaneous": _ends(rec.ci.get("simultaneous")),
                     "jagged": bool(rec.jagged),
+                    "missed_best": bool(rec.missed_best),
                     "unit": REGISTRY[n].unit,
                     "words": plain_words(rec, REGISTRY[n].unit),
                 }

@@ -415,6 +415,11 @@ def _finalise(result: IdentifyResult, thr: noise.Thresholds) -> None:
     result.chi2_ref, result.best = best_c, best_v
     for rec in result.profiles.values():
         prof.analyse(rec, thr, best_c, restart_tolerance(thr))
+        lo, hi = rec.ci.get("pointwise", [None, None])
+        lo = rec.bounds[0] if lo is None else lo
+        hi = rec.bounds[1] if hi is None else hi
+        v = best_v.get(rec.name, rec.value_opt)
+        rec.missed_best = not (lo - 1e-9 * abs(lo) <= v <= hi + 1e-9 * abs(hi))
 
 
 def _previous(out: str | Path | None, checksum: str, digest: str) -> IdentifyResult | None:

@@ -346,7 +346,7 @@ def write_across(results: Sequence[IdentifyResult], stem: str | Path) -> list[Pa
         "",
         "Corrected pointwise 95 % intervals (`id`: identifiable, `open`: practically "
         "non-identifiable, `flat`: structurally non-identifiable; `·` an open end; `J` a "
-        "jagged profile).",
+        "jagged profile; `M` the lowest χ² found lies outside the interval: another basin).",
         "",
         across.markdown(table),
         "",
