@@ -48,6 +48,8 @@ def _identify_options(args: argparse.Namespace):
     kw: dict[str, Any] = {"params": params, "nuisance": args.nuisance, "pair": args.pair}
     if args.points is not None:
         kw["max_points"] = args.points
+    if args.dt is not None:
+        kw["dt_exact_s"] = args.dt
     if args.fast or os.environ.get(ENV_FAST):
         return IdentifyOptions.quick(**kw)
     if args.reduced:
@@ -241,6 +243,7 @@ def add_parser(subparsers: Any, figures: ModuleType | None = None) -> argparse.A
         "--pair", action="store_true", help="also the 2-D profile of the most correlated pair"
     )
     s.add_argument("--points", type=int, help="profile points per side (default 14)")
+    s.add_argument("--dt", type=float, help="exact simulator step, s (default: the fit's)")
     s.add_argument("--sensitivity", action="store_true", help="global sensitivity analysis (SALib)")
     s.add_argument("--method", choices=("sobol", "morris"), default="sobol")
     s.add_argument("--samples", type=int, help="base sample size of the sensitivity analysis")

@@ -39,6 +39,9 @@ class IdentifyOptions:
     rounds: int = 1
     trf_nfev: int = 10
     nm_maxfev: int = 300
+    dt_exact_s: float | None = None
+    """The exact simulator's step for the identification (default: the fit's); a finer step
+    removes the discretisation error of the fit's simulator from the intervals."""
     follow_simultaneous: bool = True
     """Follow each side past the simultaneous threshold (else stop past the pointwise one;
     the simultaneous interval's ends are then open where it was not reached)."""

@@ -22,6 +22,7 @@ import os
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import replace
 from datetime import UTC, datetime
 from multiprocessing import get_context
 from pathlib import Path
@@ -205,6 +206,8 @@ def identify_problem(
     c_all = time.process_time()
     options = options or IdentifyOptions()
     say = say or (lambda _m: None)
+    if options.dt_exact_s is not None:  # a finer exact simulator than the fit's
+        problem.options = replace(problem.options, dt_exact_s=float(options.dt_exact_s))
     lik = Likelihood(problem)
     checksum = key
     digest = options.profile_digest()
