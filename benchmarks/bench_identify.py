@@ -158,6 +158,12 @@ def coverage_rows(res, truth, setting: str) -> list[dict]:
     return rows
 
 
+def _frac(rows: pd.DataFrame, name: str) -> str:
+    """covered/identifiable of one parameter."""
+    g = rows[rows["parameter"] == name]
+    return f"{int(g['covered'].sum())}/{len(g)}"
+
+
 def data_trial(folder: Path, fast: bool) -> dict:
     """One synthetic trial through ``etid identify --data --rig --bounds wide --json``."""
     from etid.synthetic import truth_values
@@ -216,6 +222,8 @@ def main() -> None:
     ap.add_argument("--real", help="also time all profiles of this recorded trial's saved fit")
     ap.add_argument("--no-save", action="store_true")
     ap.add_argument("--seed0", type=int, default=1000, help="first trial's seed")
+    ap.add_argument("--seeds", help="comma-separated seeds of the 6 s trials (instead)")
+    ap.add_argument("--dt", type=float, help="exact simulator step of the identification, s")
     ap.add_argument("--tag", default="", help="rows go to results/identify_coverage<tag>.csv")
     ap.add_argument(
         "--report",
@@ -231,6 +239,17 @@ def main() -> None:
     BENCH_OPTIONS = _bench_options()
 
     options = IdentifyOptions.quick() if args.quick else BENCH_OPTIONS
+    if args.dt:
+        from dataclasses import replace
+
+        options = replace(options, dt_exact_s=args.dt)
+    seeds = (
+        [int(x) for x in args.seeds.split(",")]
+        if args.seeds
+        else [args.seed0 + i for i in range(args.n)]
+    )
+    args.n = len(seeds)
+    setting = "6 s" if not args.dt else f"6 s, dt {args.dt:g} s"
     rows: list[dict] = []
     walls: list[float] = []
     cpus: list[float] = []
@@ -252,14 +271,14 @@ def main() -> None:
         if data is not None and not args.no_save:
             (RESULTS / f"identify_data{args.tag}.json").write_text(json.dumps(data, indent=1))
         for i in range(0 if args.report else args.n):
-            seed = args.seed0 + i
+            seed = seeds[i]
             trial, files = make_trial(folder, seed, 6.0)
             res, truth, wall = identify_synthetic(trial, files, options, args.jobs, seed)
             walls.append(wall)
             cpus.append(res.cpu_time_s)
             rows += [
                 {**r, "wall_s": wall, "cpu_s": res.cpu_time_s}
-                for r in coverage_rows(res, truth, "6 s")
+                for r in coverage_rows(res, truth, setting)
             ]
             if not args.no_save:  # every trial as it finishes (a batch may be split)
                 RESULTS.mkdir(exist_ok=True)
@@ -295,7 +314,7 @@ def main() -> None:
         f"| coverage of the truth by the corrected 95 % interval | {cov:.1%} | ≥ 85 % |",
         f"| coverage by the naive interval (independent samples) | {cov_naive:.1%} | |",
         f"| pooled τ̄ (median) | {long['tau'].median():.2f} | |",
-        f"| wall time per trial, all profiles ({args.jobs} processes), median | "
+        "| wall time per trial, all profiles (as run, on the shared machine), median | "
         f"{np.median(walls):.0f} s | ≤ 600 s (aim 180 s) |",
         f"| CPU time per trial (refinement + all profiles), median; ÷ 2 = wall on an idle "
         f"2-core machine | {np.median(cpus):.0f} s (÷ 2: {np.median(cpus) / 2:.0f} s) | |",
@@ -322,13 +341,26 @@ def main() -> None:
             f"{int((g['verdict'] == 'structurally_non_identifiable').sum())} | "
             f"{int(g['jagged'].sum())} |"
         )
-    short = df[(df["setting"] != "6 s") & (df["parameter"] == "Lmax")]
+    short = df[df["setting"].str.startswith("1.5 s") & (df["parameter"] == "Lmax")]
     lines += [
         "",
         "Unidentifiable by design (1.5 s, before the end stop): Lmax verdicts "
         + ", ".join(f"{r.trial}: {r.verdict}" for r in short.itertuples())
         + f" ({int((short['verdict'] != 'identifiable').sum())}/{len(short)} flagged).",
     ]
+    for setting, g in df[df["setting"].str.startswith("6 s, dt")].groupby("setting"):
+        same = long[long["trial"].isin(set(g["trial"]))]
+        gi, si = g[g["verdict"] == "identifiable"], same[same["verdict"] == "identifiable"]
+        lines += [
+            "",
+            f"The same {g['trial'].nunique()} trials identified with a finer exact simulator "
+            f"({setting}; the data are simulated at 5·10⁻⁵ s, the fits use 2.5·10⁻⁴ s): "
+            f"coverage {gi['covered'].mean():.1%} of {len(gi)} identifiable, against "
+            f"{si['covered'].mean():.1%} of {len(si)} at the fits' step. Per parameter "
+            "(covered/identifiable, fine vs fit step): "
+            + ", ".join(f"{n} {_frac(gi, n)} vs {_frac(si, n)}" for n in g["parameter"].unique())
+            + ".",
+        ]
     if data is not None:
         if data["ok"]:
             cov_d = [r for r in data["rows"] if r["verdict"] == "identifiable"]
