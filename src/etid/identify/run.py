@@ -493,6 +493,8 @@ def trade_offs(result: IdentifyResult, n: int = 3) -> dict[str, list[tuple[str, 
             inside[:] = True
         moves = []
         for other, path in rec.paths.items():
+            if not _informative(result, other):
+                continue  # a parameter without effect wanders along any profile
             b = result.bounds.get(other, [np.nan, np.nan])
             span = float(b[1] - b[0])
             p = np.asarray(path)[inside]
@@ -501,6 +503,17 @@ def trade_offs(result: IdentifyResult, n: int = 3) -> dict[str, list[tuple[str, 
         moves.sort(key=lambda t: -t[1])
         out[name] = moves[:n]
     return out
+
+
+def _informative(result: IdentifyResult, name: str) -> bool:
+    """Whether a variable has any effect: not flat along its own profile, and a finite local
+    standard error."""
+    rec = result.profiles.get(name)
+    if rec is not None and rec.verdict == prof.STRUCTURAL:
+        return False
+    if result.local is not None and name in result.local.stderr:
+        return bool(np.isfinite(result.local.stderr[name]))
+    return True
 
 
 def identify_many(

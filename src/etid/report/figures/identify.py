@@ -254,7 +254,12 @@ def page_markdown(result: IdentifyResult, figures: dict[str, str]) -> str:
             [n for n in result.local.names if REGISTRY[n].role == "free"]
         )
         lines.append(f"- most correlated free pair: {a} and {b}, r = {r:+.2f}")
-        worst = max(result.local.step_disagreement.items(), key=lambda kv: kv[1])
+        with_effect = {
+            k: v
+            for k, v in result.local.step_disagreement.items()
+            if np.isfinite(result.local.stderr.get(k, np.nan))
+        } or result.local.step_disagreement
+        worst = max(with_effect.items(), key=lambda kv: kv[1])
         lines.append(
             "- sensitivities at the adaptive steps and a tenth of them disagree by up to "
             f"{worst[1]:.0%} of the column norm ({worst[0]}): the hybrid model's switching"
