@@ -185,8 +185,7 @@ def data_trial(folder: Path, fast: bool) -> dict:
         str(folder / "fits"),
         "--no-figures",
     ]
-    if fast:
-        cmd.append("--fast")
+    cmd.append("--fast" if fast else "--reduced")
     t0 = time.perf_counter()
     out = subprocess.run(cmd, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t0

@@ -83,7 +83,12 @@ def saved_or_new_fit(
     else:
         say(f"no saved fit at {path}: fitting first")
     fit, path, _ = fit_and_save(
-        trial, _fit_options(args), out_dir=folder, force=True, data_dir=args.data_dir, verbose=True
+        trial,
+        _fit_options(args),
+        out_dir=folder,
+        force=True,
+        data_dir=args.data_dir,
+        verbose=not args.json,  # --json: stdout holds the JSON only
     )
     return fit, path
 
