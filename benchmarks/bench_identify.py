@@ -40,7 +40,12 @@ import numpy as np
 import pandas as pd
 
 RESULTS = Path(__file__).resolve().parent / "results"
-PERTURB_FRACTION = 2e-3
+PERTURB_FRACTION = 2e-4
+"""Default start: the truth perturbed by 0.02 % of each bound range (11 Pa of PHalt_dyn's
+55 kPa). At 0.2 % the start leaves the truth's basin on most start-stop trials (the
+break-away and stop thresholds' basins are ~20 Pa wide) and the local refinement ends in a
+worse one (syn_1004: Δχ² ≈ 180 τ̄ above the truth's basin): a test of the global search,
+not of the intervals."""
 
 
 def _bench_options():
@@ -104,7 +109,7 @@ def make_trial(folder: Path, seed: int, duration_s: float):
     return read_recording(files.csv, rig=files.rig), files
 
 
-def identify_synthetic(trial, files, options, jobs: int, seed: int):
+def identify_synthetic(trial, files, options, jobs: int, seed: int, perturb: float):
     """Identify a synthetic trial from its truth perturbed (see the module docstring)."""
     from etid.fitting.options import FitOptions
     from etid.fitting.problem import make_problem
@@ -118,7 +123,7 @@ def identify_synthetic(trial, files, options, jobs: int, seed: int):
     start = {n: truth[n] for n in problem.decision_names}
     for n in [*problem.free, "t_start"]:
         lo, hi = problem.z_bounds([n])
-        z = problem.to_z(n, truth[n]) + PERTURB_FRACTION * (hi[0] - lo[0]) * rng.standard_normal()
+        z = problem.to_z(n, truth[n]) + perturb * (hi[0] - lo[0]) * rng.standard_normal()
         start[n] = float(problem.from_z(n, float(np.clip(z, lo[0], hi[0]))))
     t0 = time.perf_counter()
     res = identify_problem(problem, start, options, key=f"bench-{seed}", jobs=jobs, progress=False)
@@ -222,6 +227,12 @@ def main() -> None:
     ap.add_argument("--no-save", action="store_true")
     ap.add_argument("--seed0", type=int, default=1000, help="first trial's seed")
     ap.add_argument("--seeds", help="comma-separated seeds of the 6 s trials (instead)")
+    ap.add_argument(
+        "--perturb",
+        type=float,
+        default=PERTURB_FRACTION,
+        help="start: the truth perturbed by this fraction of each bound range",
+    )
     ap.add_argument("--dt", type=float, help="exact simulator step of the identification, s")
     ap.add_argument("--tag", default="", help="rows go to results/identify_coverage<tag>.csv")
     ap.add_argument(
@@ -249,6 +260,8 @@ def main() -> None:
     )
     args.n = len(seeds)
     setting = "6 s" if not args.dt else f"6 s, dt {args.dt:g} s"
+    if args.perturb != PERTURB_FRACTION:
+        setting += f", start {args.perturb:.2%}"
     rows: list[dict] = []
     walls: list[float] = []
     cpus: list[float] = []
@@ -258,7 +271,9 @@ def main() -> None:
         rows_path = RESULTS / f"identify_coverage{args.tag}.csv"
         for i in range(0 if args.report else args.n_short):
             trial, files = make_trial(folder, 2000 + i, 1.5)
-            res, truth, wall = identify_synthetic(trial, files, options, args.jobs, 2000 + i)
+            res, truth, wall = identify_synthetic(
+                trial, files, options, args.jobs, 2000 + i, args.perturb
+            )
             rows += [
                 {**r, "wall_s": wall, "cpu_s": res.cpu_time_s}
                 for r in coverage_rows(res, truth, "1.5 s (no end stop)")
@@ -272,7 +287,9 @@ def main() -> None:
         for i in range(0 if args.report else args.n):
             seed = seeds[i]
             trial, files = make_trial(folder, seed, 6.0)
-            res, truth, wall = identify_synthetic(trial, files, options, args.jobs, seed)
+            res, truth, wall = identify_synthetic(
+                trial, files, options, args.jobs, seed, args.perturb
+            )
             walls.append(wall)
             cpus.append(res.cpu_time_s)
             rows += [
@@ -347,19 +364,26 @@ def main() -> None:
         + ", ".join(f"{r.trial}: {r.verdict}" for r in short.itertuples())
         + f" ({int((short['verdict'] != 'identifiable').sum())}/{len(short)} flagged).",
     ]
-    for setting, g in df[df["setting"].str.startswith("6 s, dt")].groupby("setting"):
-        same = long[long["trial"].isin(set(g["trial"]))]
-        gi, si = g[g["verdict"] == "identifiable"], same[same["verdict"] == "identifiable"]
-        lines += [
-            "",
-            f"The same {g['trial'].nunique()} trials identified with a finer exact simulator "
-            f"({setting}; the data are simulated at 5·10⁻⁵ s, the fits use 2.5·10⁻⁴ s): "
-            f"coverage {gi['covered'].mean():.1%} of {len(gi)} identifiable, against "
-            f"{si['covered'].mean():.1%} of {len(si)} at the fits' step. Per parameter "
-            "(covered/identifiable, fine vs fit step): "
-            + ", ".join(f"{n} {_frac(gi, n)} vs {_frac(si, n)}" for n in g["parameter"].unique())
-            + ".",
-        ]
+    others = df[df["setting"].str.startswith("6 s,")]
+    for setting, g in others.groupby("setting"):
+        gi = g[g["verdict"] == "identifiable"]
+        base = setting.replace(", dt 0.0001 s", "") if ", dt " in setting else None
+        line = (
+            f"Setting `{setting}` ({g['trial'].nunique()} trials): coverage "
+            f"{gi['covered'].mean():.1%} of {len(gi)} identifiable (naive "
+            f"{gi['covered_naive'].mean():.1%}); per parameter "
+            + ", ".join(f"{n} {_frac(gi, n)}" for n in g["parameter"].unique())
+        )
+        if base is not None:
+            same = df[(df["setting"] == base) & df["trial"].isin(set(g["trial"]))]
+            si = same[same["verdict"] == "identifiable"]
+            line += (
+                f"; the same trials at the fits' step (`{base}`): {si['covered'].mean():.1%} of "
+                f"{len(si)} ("
+                + ", ".join(f"{n} {_frac(si, n)}" for n in g["parameter"].unique())
+                + ")"
+            )
+        lines += ["", line + "."]
     if data is not None:
         if data["ok"]:
             cov_d = [r for r in data["rows"] if r["verdict"] == "identifiable"]
