@@ -30,6 +30,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import subprocess
 import sys
 import tempfile
@@ -316,13 +317,15 @@ def main() -> None:
             data = json.loads(p.read_text())
     else:
         df = pd.DataFrame(rows)
+    if df.empty:
+        df = pd.DataFrame(columns=["setting", "trial", "parameter", "verdict", "covered"])
     long = df[df["setting"] == "6 s"]
     ident = long[long["verdict"] == "identifiable"]
     cov = ident["covered"].mean() if len(ident) else float("nan")
     cov_naive = ident["covered_naive"].mean() if len(ident) else float("nan")
     lines += [
         f"Coverage on {args.n} synthetic 6 s trials (start: truth perturbed by "
-        f"{PERTURB_FRACTION:.1%} of each range; options {options.to_dict()}):",
+        f"{args.perturb:.2%} of each range; options {options.to_dict()}):",
         "",
         "| what | value | target |",
         "| --- | ---: | --- |",
@@ -367,7 +370,7 @@ def main() -> None:
     others = df[df["setting"].str.startswith("6 s,")]
     for setting, g in others.groupby("setting"):
         gi = g[g["verdict"] == "identifiable"]
-        base = setting.replace(", dt 0.0001 s", "") if ", dt " in setting else None
+        base = re.sub(r", dt [0-9.e-]+ s", "", setting) if ", dt " in setting else None
         line = (
             f"Setting `{setting}` ({g['trial'].nunique()} trials): coverage "
             f"{gi['covered'].mean():.1%} of {len(gi)} identifiable (naive "
