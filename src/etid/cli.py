@@ -989,6 +989,11 @@ def build_parser() -> argparse.ArgumentParser:
     from etid.report.figures.diagnose import diagnose_figure
 
     add_diagnose(sub, figure=diagnose_figure)
+
+    from etid.identify.cli import add_parser as add_identify
+    from etid.report.figures import identify as identify_figures
+
+    add_identify(sub, figures=identify_figures)
     return p
 
 
