@@ -244,13 +244,27 @@ class FitProblem:
     def residual_rms(self, pred: Mapping[str, np.ndarray]) -> dict[str, float]:
         return {s: float(np.sqrt(np.mean((pred[s] - self.y[s]) ** 2))) for s in SIGNALS}
 
+    def exact_predictions(
+        self, values: Mapping[str, float], profile: bool = False
+    ) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+        """(sensor readings, nuisance values) of decision values on the exact simulator, at the
+        data's samples: the offsets and gain as given, or profiled out with ``profile``."""
+        p = self.model_vector(values)
+        nu_given = {k: v for k, v in values.items() if k in NUISANCE_NAMES}
+        t0 = float(nu_given.get("t_start", 0.0))
+        rows = self.exact_rows(p, t0)
+        P_atm = p[MODEL_INDEX["Patm"]]
+        nu = (
+            self.profile_nuisance(rows, P_atm, t0, nu_given)
+            if profile
+            else nuisance_values(nu_given)
+        )
+        return self.predictions(rows, P_atm, nu), nu
+
     def reestimate_sigma(self, values: Mapping[str, float]) -> dict[str, float]:
         """Noise levels from the residuals of a fit (maximum likelihood with one unknown
         variance per signal), floored by the data's own noise estimate; updates the problem."""
-        p = self.model_vector(values)
-        nu = nuisance_values({k: v for k, v in values.items() if k in NUISANCE_NAMES})
-        rows = self.exact_rows(p, nu["t_start"])
-        rms = self.residual_rms(self.predictions(rows, p[MODEL_INDEX["Patm"]], nu))
+        rms = self.residual_rms(self.exact_predictions(values)[0])
         self.sigma = {s: max(rms[s], self.sigma_floor[s]) for s in SIGNALS}
         return dict(self.sigma)
 
@@ -285,24 +299,12 @@ class FitProblem:
         """The residual vector (:meth:`residual_vector`) of decision values on the exact
         simulator (offsets and gain as given, or profiled out with ``profile``): the vector a
         Jacobian is taken of."""
-        p = self.model_vector(values)
-        nu_given = {k: v for k, v in values.items() if k in NUISANCE_NAMES}
-        t0 = float(nu_given.get("t_start", 0.0))
-        rows = self.exact_rows(p, t0)
-        P_atm = p[MODEL_INDEX["Patm"]]
-        nu = (
-            self.profile_nuisance(rows, P_atm, t0, nu_given)
-            if profile
-            else nuisance_values(nu_given)
-        )
-        return self.residual_vector(self.predictions(rows, P_atm, nu), weighted)
+        return self.residual_vector(self.exact_predictions(values, profile)[0], weighted)
 
     def statistics(self, values: Mapping[str, float]) -> dict[str, float]:
         """``n_data``, ``n_free``, ``chi2``, ``aic``, ``bic`` of decision values on the exact
         simulator (see :class:`~etid.fitting.result.FitResult`)."""
-        p = self.model_vector(values)
-        nu = nuisance_values({k: v for k, v in values.items() if k in NUISANCE_NAMES})
-        pred = self.predictions(self.exact_rows(p, nu["t_start"]), p[MODEL_INDEX["Patm"]], nu)
+        pred = self.exact_predictions(values)[0]
         chi2, minus_2_log_l, n = 0.0, 0.0, 0
         for s in self.fitted_signals():
             r = (pred[s] - self.y[s]) / self.sigma[s]
@@ -335,17 +337,8 @@ class FitProblem:
 
     def evaluate(self, values: Mapping[str, float], profile: bool = True) -> tuple[float, dict]:
         """(cost, nuisance) of free values with the exact simulator."""
-        p = self.model_vector(values)
-        nu_given = {k: v for k, v in values.items() if k in NUISANCE_NAMES}
-        t0 = float(nu_given.get("t_start", 0.0))
-        rows = self.exact_rows(p, t0)
-        P_atm = p[MODEL_INDEX["Patm"]]
-        nu = (
-            self.profile_nuisance(rows, P_atm, t0, nu_given)
-            if profile
-            else nuisance_values(nu_given)
-        )
-        cost = self.weighted_cost(self.predictions(rows, P_atm, nu))
+        pred, nu = self.exact_predictions(values, profile)
+        cost = self.weighted_cost(pred)
         return (cost if np.isfinite(cost) else 1e30), nu
 
     def profiled(self, values: Mapping[str, float]) -> tuple[float, dict[str, float]]:
@@ -359,10 +352,8 @@ class FitProblem:
         return cost, full
 
     def exact_scores(self, values: Mapping[str, float]) -> Scores:
-        p = self.model_vector(values)
-        nu = nuisance_values({k: v for k, v in values.items() if k in NUISANCE_NAMES})
-        rows = self.exact_rows(p, nu["t_start"])
-        return self.scores(self.predictions(rows, p[MODEL_INDEX["Patm"]], nu))
+        """RMSE per signal of decision values on the exact simulator (offsets as given)."""
+        return self.scores(self.exact_predictions(values)[0])
 
 
 def base_parameter_set(
