@@ -26,10 +26,7 @@ written to ``benchmarks/results/exact.txt`` (overwritten).
 from __future__ import annotations
 
 import argparse
-import datetime as dt_
 import json
-import os
-import platform
 import resource
 import time
 import tracemalloc
@@ -37,8 +34,8 @@ from pathlib import Path
 
 import numba
 import numpy as np
+from _report import environment, publish
 
-from etid import __version__
 from etid.errors import DataNotFoundError
 from etid.model import exact
 from etid.model.registry import FREE_NAMES, REGISTRY
@@ -85,16 +82,6 @@ def batch_sets(ps: ParameterSet, n: int, seed: int = 0) -> list[ParameterSet]:
         vals = {k: float(rng.uniform(*REGISTRY[k].bounds)) for k in FREE_NAMES}
         sets.append(ps.with_values(**vals))
     return sets
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def main(argv: list[str] | None = None) -> str:
@@ -185,19 +172,11 @@ def main(argv: list[str] | None = None) -> str:
         f"{peak_batch / 2**20:.2f} |",
         f"| process peak RSS (resource) | {maxrss_mib:.0f} |",
         "",
-        f"environment: {cpu_name()}, {os.cpu_count()} logical CPUs; Python "
-        f"{platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}; "
-        f"etid {__version__}; {dt_.datetime.now().astimezone():%Y-%m-%d %H:%M %Z}",
+        environment({"numba": numba.__version__}),
         "reference time 0.13 s: the author's implementation of the same 8 s run, as reported "
         "(not re-measured here)",
     ]
-    text = "\n".join(lines) + "\n"
-    print(text, end="")
-    if not args.no_save:
-        RESULTS.parent.mkdir(parents=True, exist_ok=True)
-        RESULTS.write_text(text)
-        print(f"\nwrote {RESULTS}")
-    return text
+    return publish(lines, RESULTS, save=not args.no_save)
 
 
 if __name__ == "__main__":

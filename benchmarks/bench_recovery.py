@@ -31,22 +31,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from etid.fitting.options import DEFAULT_FREE
+
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "out" / "recovery"
 RESULTS = HERE / "results"
 SIGNALS = ("pressure_kPa", "flow_Lmin", "length_mm")
-DRAWN = (
-    "Psource",
-    "Rsource",
-    "ET_Res_ratio",
-    "Kdrag",
-    "K2drag",
-    "PBA_static",
-    "PHalt_dyn",
-    "threshold_taper",
-    "Tau_coulomb",
-    "Lmax",
-)
+DRAWN = DEFAULT_FREE
+"""The parameters drawn at random: the fit's free ones."""
 TORQUE = {"lo": (0.5e-3, 4e-3), "hi": (6e-3, 20e-3)}
 """Brake torque ranges [N·m] of the 'lo' and 'hi' friction draws (inside the prior range)."""
 

@@ -28,20 +28,18 @@ of 50 ms (median). The output is printed and, unless ``--no-save``, written to
 from __future__ import annotations
 
 import argparse
-import datetime as dt_
 import math
 import os
-import platform
 import time
 from pathlib import Path
 
 import bokeh
 import numpy as np
 import panel as pn
+from _report import environment, publish
 from bokeh.document import Document
 from bokeh.protocol import Protocol
 
-from etid import __version__
 from etid.tune import browser, scales
 from etid.tune._etid import EtidError, open_backend
 from etid.tune.app import TuneApp, serve
@@ -59,16 +57,6 @@ def sweep(app: TuneApp, name: str, n: int) -> list[float]:
     half = np.linspace(a + 0.05 * (b - a), b - 0.05 * (b - a), max(3, n // 2 + 1))
     cycle = np.concatenate([half, half[-2:0:-1]])
     return [float(u) for u in np.resize(cycle, n)]
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def stats(t_ms: list[float]) -> tuple[float, float, float]:
@@ -210,19 +198,12 @@ def main(argv: list[str] | None = None) -> str:
         f"load average (1 min) before/after: {load_before[0]:.2f} / {load_after[0]:.2f} on "
         f"{os.cpu_count()} CPUs (the machine is shared: other processes' load slows the "
         "browser's redraw most)",
-        f"environment: {cpu_name()}, {os.cpu_count()} logical CPUs; Python "
-        f"{platform.python_version()}, numpy {np.__version__}, panel {pn.__version__}, bokeh "
-        f"{bokeh.__version__}; browser: {browser.chromium_path() or 'none'} (headless, "
-        f"software rendering); etid {__version__}; "
-        f"{dt_.datetime.now().astimezone():%Y-%m-%d %H:%M %Z}",
+        environment(
+            {"panel": pn.__version__, "bokeh": bokeh.__version__},
+            f"browser: {browser.chromium_path() or 'none'} (headless, software rendering)",
+        ),
     ]
-    text = "\n".join(lines) + "\n"
-    print(text, end="")
-    if not args.no_save:
-        RESULTS.parent.mkdir(parents=True, exist_ok=True)
-        RESULTS.write_text(text)
-        print(f"\nwrote {RESULTS}")
-    return text
+    return publish(lines, RESULTS, save=not args.no_save)
 
 
 if __name__ == "__main__":

@@ -104,11 +104,45 @@ def _trial_for(args: argparse.Namespace, trial_id: str | None = None):
     return load_trial(args.trial, args.data_dir)
 
 
+def _identify_one(
+    args: argparse.Namespace,
+    fit: Any,
+    trial: Any,
+    path: Path,
+    options: Any,
+    figures: ModuleType | None,
+    say: Any,
+) -> Any:
+    """Identify one saved fit (replacing its earlier identification with ``--force``), write
+    its figures unless ``--no-figures``; returns the result."""
+    from etid.identify.run import identify, identify_path
+
+    out = identify_path(path)
+    if args.force and out.is_file():
+        out.unlink()
+    res = identify(
+        fit,
+        trial,
+        options,
+        fit_file=path,
+        out=out,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        progress=not args.json,
+        say=say,
+    )
+    say(f"wrote {out}")
+    if figures is not None and not args.no_figures:
+        for p in figures.write_page(res, out.with_suffix("").with_suffix("")):
+            say(f"wrote {p}")
+    return res
+
+
 def cmd_identify(args: argparse.Namespace, figures: ModuleType | None = None) -> int:
     """``etid identify``: one trial, every saved fit (``--all``), or the global sensitivity
     analysis (``--sensitivity``)."""
     from etid.identify import across
-    from etid.identify.run import identify, identify_path, summary
+    from etid.identify.run import summary
 
     t0 = time.perf_counter()
     quiet = args.json
@@ -136,26 +170,10 @@ def cmd_identify(args: argparse.Namespace, figures: ModuleType | None = None) ->
             raise EtidError(f"no saved fits in {folder}: expected fits/<trial>.json (etid fit)")
         results = []
         for tid, path in items:
-            trial = _trial_for(args, tid)
             fit = FitResult.load(path)
-            out = identify_path(path)
-            if args.force and out.is_file():
-                out.unlink()
-            res = identify(
-                fit,
-                trial,
-                options,
-                fit_file=path,
-                out=out,
-                jobs=args.jobs,
-                scheduler=args.scheduler,
-                progress=not quiet,
-                say=say,
+            results.append(
+                _identify_one(args, fit, _trial_for(args, tid), path, options, figures, say)
             )
-            if figures is not None and not args.no_figures:
-                for p in figures.write_page(res, out.with_suffix("").with_suffix("")):
-                    say(f"wrote {p}")
-            results.append(res)
         table = across.verdict_table(results)
         agreement = across.agreement_table(results)
         if figures is not None and not args.no_figures:
@@ -175,24 +193,7 @@ def cmd_identify(args: argparse.Namespace, figures: ModuleType | None = None) ->
         )
     trial = _trial_for(args)
     fit, path = saved_or_new_fit(trial, args, folder, say)
-    out = identify_path(path)
-    if args.force and out.is_file():
-        out.unlink()
-    res = identify(
-        fit,
-        trial,
-        options,
-        fit_file=path,
-        out=out,
-        jobs=args.jobs,
-        scheduler=args.scheduler,
-        progress=not quiet,
-        say=say,
-    )
-    say(f"wrote {out}")
-    if figures is not None and not args.no_figures:
-        for p in figures.write_page(res, out.with_suffix("").with_suffix("")):
-            say(f"wrote {p}")
+    res = _identify_one(args, fit, trial, path, options, figures, say)
     if args.json:
         print(json.dumps(res.machine_summary(time.perf_counter() - t0), indent=1))
     else:
