@@ -677,6 +677,8 @@ def cmd_report(args: argparse.Namespace) -> int:
         show(report.burst_table(fits))
     elif args.what == "compartments":
         show(report.compartment_table(fits))
+    elif args.what == "noise":
+        show(report.noise_table(fits))
     elif args.what == "gain":
         df = report.gain_report(fits, args.data_dir, figure=args.out)
         show(df, report.gain_summary(df))
@@ -946,7 +948,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="tables (and figures) from the saved fits and the data",
         description="Tables of saved fits (4 significant figures): fits: errors against the "
         "hand-tuned sets; params: parameters across trials; bursts: growth bursts in data and "
-        "fits; compartments: one against two (fits/ and fits/one/); gain: the flow-sensor "
+        "fits; compartments: one against two (fits/ and fits/one/); noise: each fit's residual "
+        "RMS against the data's own point-to-point noise; gain: the flow-sensor "
         "gain; fills: the source from the fixed-volume fills. A folder that mixes fits of "
         "different kinds is refused.",
         examples=[
@@ -957,7 +960,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument(
         "what",
-        choices=("fits", "params", "bursts", "compartments", "gain", "fills"),
+        choices=("fits", "params", "bursts", "compartments", "noise", "gain", "fills"),
         help="which table",
     )
     add_fits_dir(s)

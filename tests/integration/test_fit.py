@@ -199,6 +199,23 @@ def test_reports_read_saved_fits(demo_fit: tuple[FitResult, Path]) -> None:
     assert int(bursts["fit_bursts"].iloc[0]) == 2
 
 
+def test_noise_report_against_the_demo_sensors(demo_fit: tuple[FitResult, Path]) -> None:
+    """`etid report noise` finds at least the demo's white sensor noise (60 Pa, 0.1 L/min,
+    0.5 mm) as the data's point-to-point noise — more where the signal moves between jittered
+    samples — beside the fit's saved RMSE; the fit is at that noise level."""
+    from etid.report import tables as report
+
+    res, path = demo_fit
+    row = report.noise_table(path.parent).iloc[0]
+    white = {"pressure_kPa": 0.060, "flow_Lmin": 0.10, "length_mm": 0.5}
+    saved = res.rmse["exact"].as_dict()
+    for (s, sigma), short in zip(white.items(), ("P", "flow", "L"), strict=True):
+        assert 0.85 * sigma < row[f"noise_{s}"] < 1.5 * sigma, s
+        assert row[f"rmse_{s}"] == pytest.approx(saved[s], rel=1e-9), s
+        assert row[f"{short}_x_noise"] == pytest.approx(row[f"rmse_{s}"] / row[f"noise_{s}"])
+        assert 0.6 < row[f"{short}_x_noise"] < 1.3, s
+
+
 @pytest.mark.data
 def test_fit_refuses_a_fixed_volume_fill(
     data_dir: Path, capsys: pytest.CaptureFixture[str]

@@ -52,7 +52,7 @@ from etid.diagnose.spec import ModelSpec, baseline_spec
 from etid.errors import EtidError
 from etid.fitting.covariance import covariance
 from etid.fitting.options import FitOptions
-from etid.fitting.problem import FitProblem, make_problem, noise_level
+from etid.fitting.problem import FitProblem, make_problem
 from etid.model.registry import REGISTRY
 
 Progress = Callable[[str], None]
@@ -134,7 +134,7 @@ logged flow, and a higher floor would let a fit ignore a signal below it)."""
 
 def noise(problem: FitProblem) -> dict[str, float]:
     """The data's own point-to-point noise per signal (no range floor)."""
-    return {s: noise_level(problem.y[s], 0.0) for s in SIGNALS}
+    return problem.data_noise()
 
 
 def floors(problem: FitProblem) -> dict[str, float]:

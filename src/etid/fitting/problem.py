@@ -244,6 +244,11 @@ class FitProblem:
     def residual_rms(self, pred: Mapping[str, np.ndarray]) -> dict[str, float]:
         return {s: float(np.sqrt(np.mean((pred[s] - self.y[s]) ** 2))) for s in SIGNALS}
 
+    def data_noise(self) -> dict[str, float]:
+        """The data's own point-to-point noise per signal (:func:`noise_level` without the
+        range floor), in the units of :attr:`y`."""
+        return {s: noise_level(self.y[s], 0.0) for s in SIGNALS}
+
     def exact_predictions(
         self, values: Mapping[str, float], profile: bool = False
     ) -> tuple[dict[str, np.ndarray], dict[str, float]]:
@@ -329,10 +334,16 @@ class FitProblem:
         return pba - ph >= gap - 1e-6
 
     def scores(self, pred: Mapping[str, np.ndarray]) -> Scores:
+        """RMSE per signal of sensor readings, in the report's units (:class:`Scores`)."""
+        return self.in_report_units(self.residual_rms(pred))
+
+    def in_report_units(self, per_signal: Mapping[str, float]) -> Scores:
+        """Per-signal magnitudes in the units of :attr:`y` (an RMS, a noise level) converted to
+        the report's units (:class:`Scores`: kPa, L/min on the author's flow scale, mm, mm/s)."""
         flow_scale = 1.0 / self.author_flow_gain / M3_S_PER_LPM
-        rm = {s: float(np.sqrt(np.mean((pred[s] - self.y[s]) ** 2))) for s in SIGNALS}
+        v = per_signal
         return Scores(
-            rm["pressure"] / 1e3, rm["flow"] * flow_scale, rm["length"] * 1e3, rm["speed"] * 1e3
+            v["pressure"] / 1e3, v["flow"] * flow_scale, v["length"] * 1e3, v["speed"] * 1e3
         )
 
     def evaluate(self, values: Mapping[str, float], profile: bool = True) -> tuple[float, dict]:

@@ -231,6 +231,30 @@ def _cost_at(fit: FitResult, sigma: dict[str, float]) -> float:
     return pr.evaluate(fit.values)[0]
 
 
+def noise_table(directory: Path | None = None) -> pd.DataFrame:
+    """Each fit's exact residual RMS against the data's own point-to-point noise
+    (:meth:`~etid.fitting.problem.FitProblem.data_noise`), per signal: how far the fit is from
+    "as good as the data allow". The lab's files are smoothed, which lowers their
+    point-to-point noise; a fit at the truth of a lab-like synthetic trial is a few times above
+    it (``python benchmarks/bench_noise.py``)."""
+    from etid.fitting.problem import problem_from_result
+    from etid.trials import load_trial
+
+    rows = []
+    for fit in load_fits(directory):
+        pr = problem_from_result(fit, load_trial(fit.trial_id))
+        noise = pr.in_report_units(pr.data_noise()).as_dict()
+        rmse = pr.exact_scores(fit.values).as_dict()
+        row: dict[str, object] = {"trial": fit.trial_id}
+        for s in ("pressure_kPa", "flow_Lmin", "length_mm"):
+            row[f"noise_{s}"] = noise[s]
+            row[f"rmse_{s}"] = rmse[s]
+        for s, short in (("pressure_kPa", "P"), ("flow_Lmin", "flow"), ("length_mm", "L")):
+            row[f"{short}_x_noise"] = rmse[s] / noise[s]
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def gain_report(
     directory: Path | None = None, data_dir: Path | None = None, figure: str | None = None
 ) -> pd.DataFrame:
