@@ -7,7 +7,7 @@ import pytest
 
 from etid.data import read_recording
 from etid.fitting import optimum
-from etid.fitting.noise import data_noise, noise_level, noise_ratios
+from etid.fitting.noise import noise_level, noise_ratios
 from etid.fitting.options import FitOptions
 from etid.fitting.problem import FitProblem, base_parameter_set
 from etid.model.options import preset
@@ -32,9 +32,8 @@ def test_residuals_at_the_truth_are_closer_to_the_noise_than_elsewhere(tmp_path)
     trial = read_recording(files.csv, rig=files.rig)
     problem = FitProblem(trial, FitOptions(), mo, base_parameter_set(trial, mo))
     truth = truth_values(files.truth)
-    noise = data_noise(problem)
-    assert set(noise) == set(problem.fitted_signals())
     at_truth = noise_ratios(problem, truth)
+    assert set(at_truth) == set(problem.fitted_signals())
     off = noise_ratios(problem, {**truth, "Psource": 1.05 * truth["Psource"]})
     assert all(np.isfinite(v) and v > 0.5 for v in at_truth.values()), at_truth
     assert off["pressure"] > 2.0 * at_truth["pressure"], (at_truth, off)
@@ -59,9 +58,10 @@ def test_verdict_reached_only_when_two_runs_agree():
     alone = _result([-20.0, -20.0 + 2.0 * optimum.AGREE_TOL, -15.0])
     assert agree.reached and agree.n_agree == 2
     assert not alone.reached and alone.n_agree == 1
-    ratios = {"pressure": 1.5, "flow": 8.0}
+    ratios = {"pressure": 1.5, "flow": 2.0 * optimum.NOISE_RATIO_NAMED}
     text = optimum.verdict_text(agree, ratios)
     assert text.startswith("optimum reached: 2 of 3")
-    assert "above 3× the noise: flow" in text and "pressure 1.5×" in text
+    assert f"above {optimum.NOISE_RATIO_NAMED:g}× the noise: flow" in text
+    assert "pressure 1.5×" in text
     assert optimum.verdict_text(alone, ratios).startswith("optimum NOT confirmed: 1 of 3")
     assert "every signal within" in optimum.verdict_text(agree, {"pressure": 1.5})

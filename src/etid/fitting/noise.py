@@ -8,7 +8,8 @@ variance 6σ²), :func:`noise_level`. It is blind to slow model mismatch, so the
 
 says how far a fit is from "as good as the data allow" (1 for white noise; the lab's processed
 files and the synthetic lab-like noise are correlated in time, so even the truth scores a few
-times its point-to-point level, and the ratio is compared with the truth's where it is known).
+times its point-to-point level: median 2.6×, 2.5×, 1.5× for pressure, flow and length,
+``benchmarks/results/noise.md``).
 The fit's likelihood does not use these levels (:mod:`etid.fitting.objective` profiles the
 variances); the multiple-shooting stages use them floored at a fraction of the range
 (:attr:`etid.fitting.options.FitOptions.noise_floor_fraction`).
@@ -20,9 +21,6 @@ from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
 import numpy as np
-
-from etid.model.registry import MODEL_INDEX, NUISANCE_NAMES
-from etid.model.sensors import nuisance_values
 
 if TYPE_CHECKING:
     from etid.fitting.problem import FitProblem
@@ -41,23 +39,10 @@ def noise_level(y: np.ndarray, floor_fraction: float = 0.0) -> float:
     return float(max(hf, floor_fraction * span, 1e-12))
 
 
-def data_noise(problem: FitProblem) -> dict[str, float]:
-    """The point-to-point noise of each fitted signal of a problem's data (no range floor),
-    in the signal's SI unit."""
-    return {s: noise_level(problem.y[s]) for s in problem.fitted_signals()}
-
-
-def residual_rms(problem: FitProblem, values: Mapping[str, float]) -> dict[str, float]:
-    """Residual RMS of each fitted signal on the exact simulator at decision values (offsets,
-    gain and start time as given), in the signal's SI unit."""
-    p = problem.model_vector(values)
-    nu = nuisance_values({k: v for k, v in values.items() if k in NUISANCE_NAMES})
-    rows = problem.exact_rows(p, nu["t_start"])
-    rms = problem.residual_rms(problem.predictions(rows, p[MODEL_INDEX["Patm"]], nu))
-    return {s: rms[s] for s in problem.fitted_signals()}
-
-
 def noise_ratios(problem: FitProblem, values: Mapping[str, float]) -> dict[str, float]:
-    """Residual RMS over the data's point-to-point noise, per fitted signal."""
-    noise = data_noise(problem)
-    return {s: r / noise[s] for s, r in residual_rms(problem, values).items()}
+    """Residual RMS on the exact simulator at decision values (offsets, gain and start time as
+    given) over the data's point-to-point noise
+    (:meth:`~etid.fitting.problem.FitProblem.data_noise`), per fitted signal."""
+    rms = problem.residual_rms(problem.exact_predictions(values)[0])
+    noise = problem.data_noise()
+    return {s: rms[s] / noise[s] for s in problem.fitted_signals()}

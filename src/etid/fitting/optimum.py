@@ -281,10 +281,10 @@ def _n_agree(runs: Sequence[RunResult], J_best: float) -> int:
     return sum(1 for r in runs if r.J - J_best <= AGREE_TOL and r.J < BAD)
 
 
-NOISE_RATIO_NAMED = 3.0
+NOISE_RATIO_NAMED = 5.0
 """A signal whose residual RMS exceeds this many times the data's point-to-point noise is
-named in the verdict (correlated noise alone leaves a few times it: the synthetic lab-like
-noise scores 1–7× at the truth)."""
+named in the verdict: correlated noise alone leaves a few times it (the truth of the
+lab-like synthetic trials: 90 % of them below 4.2×, ``benchmarks/results/noise.md``)."""
 
 
 def verdict_text(result: SearchResult, noise_ratio: Mapping[str, float]) -> str:
