@@ -212,6 +212,8 @@ def summarise(df: pd.DataFrame, bounds: str, args: argparse.Namespace) -> str:
         f"# Recovery benchmark ({bounds} bounds)",
         "",
         f"`python benchmarks/bench_recovery.py --n {args.n} --seed {args.seed} --bounds {bounds}"
+        + (f" --only {args.only}" if args.only else "")
+        + (" --rescore" if args.rescore else "")
         + (f" {' '.join(args.fit_args)}" if args.fit_args else "")
         + "`",
         "",

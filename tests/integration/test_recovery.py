@@ -18,14 +18,6 @@ from etid.synthetic import SyntheticSpec, write_trial
 
 pytestmark = pytest.mark.slow
 
-KNOWN_FAILURE = (
-    "issue 7, phase A: on this two-compartment housing-split trial every CMA-ES run ends in "
-    "the same drag-limited basin (Kdrag and K2drag at their upper bounds, PHalt 77 kPa "
-    "against 110 kPa, P_offset −3.3 kPa against −0.3 kPa; pressure RMSE 0.14 kPa against the "
-    "truth's 0.05, J −17.1 against the truth's −25); the runs agree, so the fit wrongly "
-    "reports the optimum as reached"
-)
-
 TRUTH = {
     "Tau_coulomb": 12e-3,
     "Psource": 118.5e3,
@@ -50,7 +42,6 @@ FAR = {  # the fit's start: every free parameter far from the truth
 }
 
 
-@pytest.mark.xfail(strict=True, reason=KNOWN_FAILURE)
 def test_fit_reaches_noise_level_from_far(tmp_path):
     mo = preset("evtmod", compartments=2, split="housing")
     truth = parameter_set("demo").with_values(name="truth", **TRUTH)

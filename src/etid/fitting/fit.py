@@ -8,8 +8,14 @@ Steps (each recorded in the result's :class:`~etid.fitting.result.SolverRecord`)
 2. **Multiple shooting** (:mod:`etid.fitting.shooting`, IPOPT) from each start at the coarsest
    smoothing; the start whose optimum scores best *on the exact simulator* is continued
    through the sharper stages (continuation), each stage warm-started from the last.
-3. **Polish** on the exact simulator with Nelder–Mead (:mod:`etid.fitting.polish`) from the
-   best distinct candidates, and from the data's burst thresholds on start-stop trials.
+3. **Global search** (the default, ``search = "global"``, :mod:`etid.fitting.optimum`):
+   independent runs on the exact simulator, each a teacher-forced fit at the switching events
+   read off the reel, the thresholds from its drive pressure, then a free-running local
+   search; the multiple-shooting result competes as a proposal, and the verdict says whether
+   at least two runs agree and how far each signal's residual is from the data's own noise.
+   Otherwise (``search = "shooting"``), a **polish** on the exact simulator with Nelder–Mead
+   (:mod:`etid.fitting.polish`) from the best distinct candidates, and from the data's burst
+   thresholds on start-stop trials.
 4. **Validate**: the reported errors are those of the exact simulator; the covariance of the
    decision variables comes from the exact simulator's residual Jacobian
    (:mod:`etid.fitting.covariance`).
