@@ -20,6 +20,7 @@ import pytest
 from etid import cli_common
 from etid.cli import EPILOG, build_parser, main
 from etid.constants import ENV_FAST
+from etid.fitting.result import FitResult
 from etid.model import exact
 from etid.parameter_sets import read_parameter_file
 from etid.paths import PROJECT_ROOT
@@ -141,7 +142,10 @@ def test_reports_show_four_significant_figures(capsys: pytest.CaptureFixture[str
         pytest.skip("no fits/ in the checkout")
     _, out, _ = run(capsys, "report", "fits")
     row = next(line.split() for line in out.splitlines() if line.startswith("tube1_t2 "))
-    assert row[1:4] == ["0.5495", "0.879", "13.92"]  # P kPa, flow L/min, L mm
+    rmse = FitResult.load(FITS / "tube1_t2.json").rmse["exact"]
+    expected = (rmse.pressure_kPa, rmse.flow_Lmin, rmse.length_mm)  # P kPa, flow L/min, L mm
+    assert row[1:4] == [f"{v:.4g}" for v in expected]
+    assert all(len(c.replace(".", "").lstrip("0")) <= 4 for c in row[1:4])
     assert cli_common.sig(123456.0) == "1.235e+05" and cli_common.sig(0.000123456) == "0.0001235"
 
 

@@ -236,6 +236,23 @@ def test_report_skips_unusable_fits_and_names_them(
         assert any(name in w and why in w for w in warnings), (name, err)
 
 
+def test_report_passes_over_other_results_beside_the_fits(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An identification or diagnosis saved beside the fits is not a fit, nor a broken one."""
+    if not TEMPLATE.is_file():
+        pytest.skip(f"{TEMPLATE} not in the checkout")
+    (tmp_path / "tube1_t2.json").write_text(TEMPLATE.read_text())
+    for kind in ("identify", "diagnose"):
+        (tmp_path / f"tube1_t2.{kind}.json").write_text(json.dumps({"schema": f"etid.{kind}"}))
+    (tmp_path / "notes.json").write_text(json.dumps({"schema": "someone.else"}))
+    code, out, err = run(capsys, "report", "fits", "--fits-dir", str(tmp_path))
+    assert code == 0, err
+    assert out.count("tube1_t2") == 1
+    warnings = [line for line in err.splitlines() if line.startswith("etid: warning:")]
+    assert len(warnings) == 1 and "notes.json" in warnings[0], err
+
+
 def test_batch_resume_meets_a_broken_fit(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], fake_fit: list[str]
 ) -> None:
@@ -281,12 +298,21 @@ def test_simulate_fit_without_the_data_says_so(
 def test_a_fit_ends_with_a_verdict(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], fake_fit: list[str]
 ) -> None:
+    saved = FitResult.load(TEMPLATE)  # what the stand-in fit returns
     code, out, _ = run(capsys, "fit", "--trial", "demo", "--out-dir", str(tmp_path))
     assert code == 0
     last = out.strip().splitlines()[-1]
-    assert last.startswith("verdict: reached its iteration budget")
-    assert "exact RMSE P 0.5495 kPa" in last and "Tau_coulomb (upper)" in last
+    optimum = saved.solver.optimum
+    if optimum is not None:  # the global search's own verdict comes first
+        assert last.startswith(f"verdict: {optimum.verdict}")
+    else:
+        assert last.startswith("verdict: reached its iteration budget")
+    assert f"exact RMSE P {saved.rmse['exact'].pressure_kPa:.4g} kPa" in last
+    for name, side in saved.at_bounds.items():
+        assert f"{name} ({side})" in last
     code, out, _ = run(capsys, "fit", "--trial", "demo", "--out-dir", str(tmp_path), "--json")
     doc = json.loads(out)
     assert doc["skipped"] is True and doc["verdict"] == last
-    assert doc["rmse"]["exact"]["pressure_kPa"] == pytest.approx(0.5495, abs=1e-4)
+    assert doc["rmse"]["exact"]["pressure_kPa"] == pytest.approx(
+        saved.rmse["exact"].pressure_kPa, rel=1e-12
+    )

@@ -36,11 +36,23 @@ def describe_kind(kind: dict[str, object]) -> str:
     )
 
 
+def _other_result(path: Path) -> bool:
+    """Whether a JSON file beside the fits is another of etid's saved results (an
+    identification ``<trial>.identify.json``, a diagnosis ``<trial>.diagnose.json``, ...): by
+    its schema, so that reports pass over it without a warning."""
+    try:
+        schema = json.loads(path.read_text()).get("schema")
+    except (OSError, ValueError, AttributeError):
+        return False  # unreadable: FitResult.load names the problem
+    return isinstance(schema, str) and schema.startswith("etid.") and schema != FitResult.SCHEMA
+
+
 def load_fits(directory: Path | None = None) -> list[FitResult]:
     """The saved fits of a folder (``<trial>.json``), every file read through
     :class:`FitResult` (schema, checksum, types, domains).
 
-    A file that cannot be used is skipped with a warning naming it; fits of different kinds
+    Other saved results beside them (identifications, diagnoses) are passed over; a file
+    that cannot be used is skipped with a warning naming it; fits of different kinds
     (model options, bounds, budget: :func:`fit_kind`) are refused together, naming two files
     that differ, so that no table mixes them.
 
@@ -58,6 +70,8 @@ def load_fits(directory: Path | None = None) -> list[FitResult]:
     fits: list[FitResult] = []
     kinds: dict[str, tuple[Path, dict[str, object]]] = {}
     for f in files:
+        if _other_result(f):
+            continue
         try:
             fit = FitResult.load(f)
             kind = fit_kind(fit)
