@@ -153,11 +153,20 @@ def fit_one(job: dict) -> dict:
         "--force",
         *job["extra"],
     ]
-    saved = stem.parent / f"fits_{job['tag']}" / f"{stem.name}.json"
+    trial = read_recording(stem.with_suffix(".csv"), rig=stem.with_suffix(".toml"))
+    fits_root = stem.parent / f"fits_{job['tag']}"
+
+    def saved() -> Path | None:
+        """The fit `etid fit` saved for this file: named by the file's user id, in the folder
+        of its kind under the fits' root (newest, if several kinds were fitted)."""
+        found = sorted(fits_root.rglob(f"{trial.id}.json"), key=lambda q: q.stat().st_mtime)
+        return found[-1] if found else None
+
     if job.get("rescore"):
-        if not saved.is_file():
+        path = saved()
+        if path is None:
             return {"trial": stem.name, "status": "not fitted"}
-        res = FitResult.load(saved)
+        res = FitResult.load(path)
         wall = float(res.wall_time_s)
     else:
         buf = io.StringIO()
@@ -166,10 +175,10 @@ def fit_one(job: dict) -> dict:
             rc = cli.main(argv)
         wall = time.perf_counter() - t0
         (stem.parent / f"{stem.name}.{job['tag']}.log").write_text(buf.getvalue())
-        if rc != 0:
+        path = saved()
+        if rc != 0 or path is None:
             return {"trial": stem.name, "status": f"exit {rc}", "wall_s": wall}
-        res = FitResult.load(saved)
-    trial = read_recording(stem.with_suffix(".csv"), rig=stem.with_suffix(".toml"))
+        res = FitResult.load(path)
     opts = FitOptions.from_dict(res.fit_options)
     truth = truth_scores(trial, stem.with_suffix(".truth.json"), opts).as_dict()
     fitted = res.rmse["exact"].as_dict()
@@ -205,10 +214,11 @@ def summarise(df: pd.DataFrame, bounds: str, args: argparse.Namespace) -> str:
         f"# Recovery benchmark ({bounds} bounds)",
         "",
         f"`python benchmarks/bench_recovery.py --n {args.n} --seed {args.seed} --bounds {bounds}"
+        + (f" --only {args.only}" if args.only else "")
         + (f" {' '.join(args.fit_args)}" if args.fit_args else "")
         + "`",
         "",
-        f"- trials: {n} ({len(ok)} fitted)",
+        f"- trials: {len(df)} of the {args.n} drawn ({n} fitted)",
         f"- within 1.2× of the truth's RMSE on every signal: {w12}/{n} ({100 * w12 / n:.0f} %)",
         f"- within 2× on every signal: {w2}/{n} ({100 * w2 / n:.0f} %)",
         f"- fit's verdict 'optimum reached': {int((ok['verdict'] == 'reached').sum())}/{len(ok)}",
