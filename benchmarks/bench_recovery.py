@@ -199,6 +199,8 @@ def fit_one(job: dict) -> dict:
     opt = res.solver.optimum
     row["verdict"] = "n/a" if opt is None else ("reached" if opt.reached else "not confirmed")
     row["n_agree"] = "" if opt is None else f"{opt.n_agree}/{opt.n_runs}"
+    ratios = getattr(opt, "noise_ratio", None) or {}
+    row["max_noise_ratio"] = max(ratios.values()) if ratios else np.nan
     for n in res.free:
         tv = ps[n]
         row[f"relerr_{n}"] = (res.parameters[n] - tv) / tv if tv else np.nan
@@ -215,6 +217,7 @@ def summarise(df: pd.DataFrame, bounds: str, args: argparse.Namespace) -> str:
         "",
         f"`python benchmarks/bench_recovery.py --n {args.n} --seed {args.seed} --bounds {bounds}"
         + (f" --only {args.only}" if args.only else "")
+        + (" --rescore" if args.rescore else "")
         + (f" {' '.join(args.fit_args)}" if args.fit_args else "")
         + "`",
         "",
@@ -292,10 +295,15 @@ def main(argv: list[str] | None = None) -> int:
                 "rescore": args.rescore,
             }
         )
-    if args.only:
-        keep = {int(k) for k in args.only.split(",")}
-        jobs = [j for i, j in enumerate(jobs) if i in keep]
+    if args.only:  # in the order given
+        jobs = [jobs[int(k)] for k in args.only.split(",")]
     rows = []
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    name = f"recovery_{args.bounds}{args.suffix}"
+
+    def save_rows() -> None:  # after every trial: a stopped run keeps what it measured
+        pd.DataFrame(rows).to_csv(RESULTS / f"{name}.csv", index=False)
+
     if args.jobs > 1:
         with ProcessPoolExecutor(args.jobs) as ex:
             for r in ex.map(fit_one, jobs):
@@ -307,10 +315,9 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps({k: r.get(k) for k in ("trial", "worst_ratio", "verdict", "wall_s")}))
             sys.stdout.flush()
             rows.append(r)
+            save_rows()
+    save_rows()
     df = pd.DataFrame(rows)
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    name = f"recovery_{args.bounds}{args.suffix}"
-    df.to_csv(RESULTS / f"{name}.csv", index=False)
     text = summarise(df, args.bounds, args)
     (RESULTS / f"{name}.md").write_text(text)
     print(text)
