@@ -9,7 +9,8 @@ A trial is made in three steps:
 
    - sample times: the logger alternates short and long intervals (about 16 and 24 ms,
      lag-1 autocorrelation of the intervals −0.75 to −0.99), now and then a middle one;
-   - nuisance values as in :mod:`etid.model.sensors`: the model starts from rest at data time
+   - nuisance values as in :mod:`etid.model.sensors` (with its delays and first-order lags
+     when given): the model starts from rest at data time
      ``t_start`` ≤ 0 (the registry's convention: the valve opened ``−t_start`` before the first
      sample), measured gauge pressure = P_sensor − Patm + ``P_offset``, logged flow =
      ``flow_gain`` × source flow, reel length = L + ``L_offset`` (negative: the tip sits
@@ -54,7 +55,7 @@ from etid.errors import EtidError
 from etid.model import exact
 from etid.model.options import ModelOptions
 from etid.model.registry import MODEL_INDEX, REGISTRY
-from etid.model.sensors import nuisance_values, processed_speed
+from etid.model.sensors import has_dynamics, nuisance_values, processed_speed, sensed_at
 from etid.parameter_sets import ParameterSet
 from etid.simulate import n_steps_for
 
@@ -198,6 +199,21 @@ def simulate_truth(spec: SyntheticSpec, t_data: np.ndarray) -> np.ndarray:
     return exact.run(spec.params.model_vector(), spec.options, dt, n, rec)
 
 
+def _sensed_with_dynamics(
+    spec: SyntheticSpec, t: np.ndarray, nu: Mapping[str, float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(gauge pressure with its offset [Pa], source flow [m³/s]) as the sensors read them
+    with their delays and first-order lags (:func:`etid.model.sensors.sensed_at`, the same
+    measurement model the fits use), from the truth on a uniform grid of ``dt_sim_s``."""
+    dt = spec.dt_sim_s
+    n = n_steps_for(float(t[-1] - nu["t_start"]) + 2 * dt, dt)
+    rec = np.arange(n, dtype=np.int64)
+    rows = exact.run(spec.params.model_vector(), spec.options, dt, n, rec)
+    P_atm = spec.params["Patm"]
+    read = sensed_at(t, rec * dt, exact.outputs(rows), {**nu, "flow_gain": 1.0}, P_atm)
+    return read["pressure"], read["flow"]
+
+
 def make_recording(spec: SyntheticSpec) -> pd.DataFrame:
     """The synthetic recording in the lab's CSV columns and units (see the module docstring)."""
     rng = np.random.default_rng(spec.seed)
@@ -212,10 +228,13 @@ def make_recording(spec: SyntheticSpec) -> pd.DataFrame:
     def noise_of(sigma: float) -> np.ndarray:
         return correlated_noise(t, sigma, noise.corr_time_s, noise.smooth_samples, rng)
 
-    P_gauge = rows[:, exact.C_PSENS] - P_atm + nu["P_offset"] + noise_of(noise.pressure_Pa)
+    P_clean, f_clean = rows[:, exact.C_PSENS] - P_atm + nu["P_offset"], rows[:, exact.C_FS]
+    if has_dynamics(nu):
+        P_clean, f_clean = _sensed_with_dynamics(spec, t, nu)
+    P_gauge = P_clean + noise_of(noise.pressure_Pa)
     press_psi = P_gauge / PA_PER_PSI
 
-    flow = nu["flow_gain"] * rows[:, exact.C_FS] / M3_S_PER_LPM + noise_of(noise.flow_lpm)
+    flow = nu["flow_gain"] * f_clean / M3_S_PER_LPM + noise_of(noise.flow_lpm)
     if noise.flow_quantum_lpm > 0:
         flow = np.round(flow / noise.flow_quantum_lpm) * noise.flow_quantum_lpm
 

@@ -100,6 +100,13 @@ class Evaluator:
                     v[lo_name] = hi_v - gap
         return v
 
+    def held_value(self, name: str) -> float:
+        """The value the model holds for ``name`` when it is not a decision variable (the
+        spec's fixed value, else the rig's, else the registry default)."""
+        if name in MODEL_INDEX:
+            return float(self.base_vector[MODEL_INDEX[name]])
+        return float(self.nuisance({})[name])
+
     def z_of(self, values: Mapping[str, float]) -> np.ndarray:
         z = np.array([to_z(n, values[n]) for n in self.names], float)
         return np.clip(z, self.z_lo, self.z_hi)

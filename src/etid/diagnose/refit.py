@@ -20,6 +20,8 @@ FD_STEP_Z = 0.01
 switching-time quantisation to dt)."""
 SIGMA_ROUNDS = 2
 LSQ_MAX_NFEV = 20
+FTOL = 1e-8
+"""Relative change of the cost at which least squares stops (SciPy's default)."""
 
 
 @dataclass
@@ -39,7 +41,8 @@ class Fit:
         return self.evaluator.residuals(self.pred)
 
 
-def _m2ll_batch(ev: Evaluator, pred: Predictions, floor: Mapping[str, float]) -> np.ndarray:
+def m2ll_batch(ev: Evaluator, pred: Predictions, floor: Mapping[str, float]) -> np.ndarray:
+    """−2 ln L of every prediction of a batch on the fitted samples (1e30 where not finite)."""
     w = ev.fit_mask
     n = {s: float(w.sum()) for s in SIGNALS}
     out = np.empty(len(pred.nuisance))
@@ -49,9 +52,10 @@ def _m2ll_batch(ev: Evaluator, pred: Predictions, floor: Mapping[str, float]) ->
     return np.where(np.isfinite(out), out, 1e30)
 
 
-def _fit_of(ev: Evaluator, z: np.ndarray, floor: Mapping[str, float], nfev: int) -> Fit:
+def fit_of(ev: Evaluator, z: np.ndarray, floor: Mapping[str, float], nfev: int) -> Fit:
+    """The fit at decision vector ``z`` (one simulation)."""
     pred = ev.predict(z[None, :])
-    m2ll = float(_m2ll_batch(ev, pred, floor)[0])
+    m2ll = float(m2ll_batch(ev, pred, floor)[0])
     return Fit(ev, z, ev.full_values(z, pred), m2ll, pred, nfev)
 
 
@@ -85,7 +89,7 @@ def global_fit(
     )
     lhs = ev.z_lo + span * _latin(n_rest - n_jit, k, rng)
     Z = np.clip(np.vstack([Z0, jit, lhs]), ev.z_lo, ev.z_hi)
-    cost = _m2ll_batch(ev, ev.predict(Z), floor)
+    cost = m2ll_batch(ev, ev.predict(Z), floor)
     order = np.argsort(cost)
     picks: list[np.ndarray] = []
     for i in order:
@@ -113,22 +117,24 @@ def local_fit(
     floor: Mapping[str, float],
     starts: Sequence[np.ndarray],
     max_nfev: int = LSQ_MAX_NFEV,
+    sigma_rounds: int = SIGMA_ROUNDS,
+    ftol: float = FTOL,
 ) -> Fit:
-    """Least squares from each start with the per-signal noise re-estimated between rounds;
-    the best by −2 ln L."""
+    """Least squares from each start with the per-signal noise re-estimated between
+    ``sigma_rounds`` rounds; the best by −2 ln L (never worse than the best start)."""
     best: Fit | None = None
     nfev_total = 0
     for z0 in starts:
         z = np.clip(np.asarray(z0, float), ev.z_lo, ev.z_hi)
         if not len(z):
-            fit = _fit_of(ev, z, floor, 1)
+            fit = fit_of(ev, z, floor, 1)
         else:
-            fit = _fit_of(ev, z, floor, 1)
-            for _ in range(SIGMA_ROUNDS):
-                sig = _sigmas(fit, floor)
-                z_new, n = _lsq(ev, fit.z, sig, max_nfev)
+            fit = fit_of(ev, z, floor, 1)
+            for _ in range(sigma_rounds):
+                sig = noise_sigmas(fit, floor)
+                z_new, n = lsq(ev, fit.z, sig, max_nfev, ftol)
                 nfev_total += n
-                cand = _fit_of(ev, z_new, floor, 1)
+                cand = fit_of(ev, z_new, floor, 1)
                 if cand.m2ll < fit.m2ll - 1e-9:
                     fit = cand
                 else:
@@ -141,23 +147,30 @@ def local_fit(
     return best
 
 
-def _sigmas(fit: Fit, floor: Mapping[str, float]) -> dict[str, float]:
+def noise_sigmas(fit: Fit, floor: Mapping[str, float]) -> dict[str, float]:
+    """Each signal's ML noise SD of a fit (its RMS residual on the fitted samples, floored)."""
     ms = mean_squares(fit.residuals, fit.evaluator.fit_mask)
     return {s: float(np.sqrt(max(ms[s], floor[s] ** 2))) for s in SIGNALS}
 
 
-def _vector(ev: Evaluator, pred: Predictions, sig: Mapping[str, float], i: int) -> np.ndarray:
+def residual_vector(
+    ev: Evaluator, pred: Predictions, sig: Mapping[str, float], i: int
+) -> np.ndarray:
+    """Prediction ``i``'s residuals on the fitted samples in noise units, signals stacked."""
     w = ev.fit_mask
     r = ev.residuals(pred, i)
     return np.concatenate([r[s][w] / sig[s] for s in SIGNALS])
 
 
-def _lsq(ev: Evaluator, z0: np.ndarray, sig: Mapping[str, float], max_nfev: int):
+def lsq(
+    ev: Evaluator, z0: np.ndarray, sig: Mapping[str, float], max_nfev: int, ftol: float = FTOL
+) -> tuple[np.ndarray, int]:
+    """SciPy's trust-region least squares in noise units from ``z0``: (optimum, simulations)."""
     count = [0]
 
     def fun(z: np.ndarray) -> np.ndarray:
         count[0] += 1
-        v = _vector(ev, ev.predict(z[None, :]), sig, 0)
+        v = residual_vector(ev, ev.predict(z[None, :]), sig, 0)
         return np.where(np.isfinite(v), v, 1e6)
 
     def jac(z: np.ndarray) -> np.ndarray:
@@ -166,14 +179,16 @@ def _lsq(ev: Evaluator, z0: np.ndarray, sig: Mapping[str, float], max_nfev: int)
         Z = np.vstack([z, z + np.diag(h)])
         pred = ev.predict(Z)
         count[0] += k + 1
-        f0 = _vector(ev, pred, sig, 0)
-        cols = [(_vector(ev, pred, sig, i + 1) - f0) / h[i] for i in range(k)]
+        f0 = residual_vector(ev, pred, sig, 0)
+        cols = [(residual_vector(ev, pred, sig, i + 1) - f0) / h[i] for i in range(k)]
         J = np.column_stack(cols)
         return np.where(np.isfinite(J), J, 0.0)
 
     lo, hi = ev.z_lo, ev.z_hi
     z0 = np.clip(z0, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
-    res = least_squares(fun, z0, jac=jac, bounds=(lo, hi), method="trf", max_nfev=max_nfev)
+    res = least_squares(
+        fun, z0, jac=jac, bounds=(lo, hi), method="trf", max_nfev=max_nfev, ftol=ftol
+    )
     return res.x, count[0]
 
 
@@ -193,12 +208,12 @@ def jacobian(
         ]
     )
     pred = ev.predict(Z)
-    f0 = _vector(ev, pred, sig, 0)
+    f0 = residual_vector(ev, pred, sig, 0)
     cols = []
     for i in range(k):
         d = zp[i] - zm[i]
         cols.append(
-            (_vector(ev, pred, sig, 1 + i) - _vector(ev, pred, sig, 1 + k + i)) / d
+            (residual_vector(ev, pred, sig, 1 + i) - residual_vector(ev, pred, sig, 1 + k + i)) / d
             if d > 0
             else np.zeros_like(f0)
         )

@@ -34,6 +34,7 @@ from etid.data import Trial, find_bursts, threshold_estimates
 from etid.diagnose.effects import LIBRARY
 from etid.diagnose.evaluate import SIGNALS, Evaluator
 from etid.diagnose.likelihood import rmse
+from etid.diagnose.nested import at_current, nested_refit
 from etid.diagnose.refit import Fit, global_fit, jacobian, local_fit
 from etid.diagnose.residuals import UNITS, Decomposition, decompose
 from etid.diagnose.result import DiagnoseResult
@@ -260,18 +261,39 @@ def _worker_init() -> None:
     numba.set_num_threads(1)
 
 
-def _refit_job(args: tuple) -> tuple[str, dict[str, float], float]:
-    trial, settings, spec, mask, floor, seeds, seed, eid, n_screen = args
+def _refit_job(args: tuple) -> tuple[str, dict[str, float], float, bool]:
+    """One candidate's refit in a worker: (id, values, −2 ln L, reported at the current
+    model). ``n_screen`` 0: the nested refit from the current optimum
+    (:func:`etid.diagnose.nested.nested_refit`); else a multi-start search seeded with
+    ``seeds`` (the leading candidates)."""
+    (
+        trial,
+        settings,
+        spec,
+        cur_spec,
+        cur_values,
+        mask,
+        floor,
+        eid,
+        base_values,
+        seed,
+        n_screen,
+        seeds,
+    ) = args
     problem = problem_for(trial, settings)
-    fit = refit(problem, spec, mask, floor, seeds, seed, n_screen, settings.candidate_local)
-    return eid, fit.values, fit.m2ll
+    current = fit_at(problem, cur_spec, mask, floor, cur_values)
+    if n_screen == 0:
+        fit = nested_refit(problem, spec, LIBRARY[eid], mask, floor, current, base_values)
+    else:
+        fit = refit(problem, spec, mask, floor, seeds, seed, n_screen, settings.candidate_local)
+    return eid, fit.values, fit.m2ll, fit.nfev == 0 and fit.m2ll == current.m2ll
 
 
 def _refit_all(
     jobs: list[tuple], settings: Settings, pool: ProcessPoolExecutor | None
-) -> dict[str, dict[str, float]]:
+) -> dict[str, tuple[dict[str, float], bool]]:
     """Run refit jobs (in the pool when there is one), with a progress bar on stderr."""
-    out: dict[str, dict[str, float]] = {}
+    out: dict[str, tuple[dict[str, float], bool]] = {}
     bar = tqdm(
         total=len(jobs),
         desc="candidates",
@@ -282,13 +304,13 @@ def _refit_all(
     )
     if pool is None:
         for job in jobs:
-            eid, values, _ = _refit_job(job)
-            out[eid] = values
+            eid, values, _, at_cur = _refit_job(job)
+            out[eid] = (values, at_cur)
             bar.update()
     else:
         for fut in as_completed([pool.submit(_refit_job, j) for j in jobs]):
-            eid, values, _ = fut.result()
-            out[eid] = values
+            eid, values, _, at_cur = fut.result()
+            out[eid] = (values, at_cur)
             bar.update()
     bar.close()
     return out
@@ -425,6 +447,7 @@ def diagnose(
                     specs,
                     cands,
                     current,
+                    spec,
                     base_values,
                     mask,
                     floor,
@@ -457,9 +480,6 @@ def diagnose(
                 )
                 if not redo:
                     break
-            for eid in fits:
-                if fits[eid].m2ll > current.m2ll:
-                    fits[eid] = _fit_with_off(problem, specs[eid], mask, floor, current, eid)
             scores = _scores(fits, current, floor, structured, sig)
             if sib_problem is not None:
                 _transfer(sib_problem, scores, specs, fits, current, spec, floor)
@@ -517,6 +537,7 @@ def _refit_round(
     specs,
     cands,
     current: Fit,
+    cur_spec: ModelSpec,
     base_values,
     mask,
     floor,
@@ -525,50 +546,59 @@ def _refit_round(
     progress: Progress,
     rnd: int,
 ) -> tuple[dict[str, Fit], list[Score]]:
-    """Every candidate refitted locally from the current optimum and its starts, then the
-    leading ones globally (multi-start seeded with their optimum)."""
-    jobs = [
-        (
+    """Every candidate refitted by continuation from the current optimum (nested: never
+    worse than it), then the leading ones by a multi-start search seeded with their optimum
+    (kept when better)."""
+
+    def job(eid: str, i: int, n_screen: int, seeds: list) -> tuple:
+        return (
             trial,
             settings,
-            specs[e.id],
+            specs[eid],
+            cur_spec,
+            current.values,
             mask,
             floor,
-            _seeds(specs[e.id], current.values, base_values),
+            eid,
+            base_values,
             seed + i,
-            e.id,
-            0,
+            n_screen,
+            seeds,
         )
-        for i, e in enumerate(cands)
-    ]
-    progress(f"round {rnd + 1}: refitting {len(jobs)} candidates")
-    fits = _fits_of(problem, specs, mask, floor, _refit_all(jobs, settings, pool))
+
+    jobs = [job(e.id, i, 0, []) for i, e in enumerate(cands)]
+    progress(f"round {rnd + 1}: refitting {len(jobs)} candidates from the current optimum")
+    fits = _fits_of(problem, specs, mask, floor, current, _refit_all(jobs, settings, pool))
     sig0 = dict.fromkeys(fits, 0.0)
     scores = _scores(fits, current, floor, list(SIGNALS), sig0)
     lead = sorted(scores, key=lambda x: -x.delta_bic)[: settings.n_global]
     gjobs = [
-        (
-            trial,
-            settings,
-            specs[sc.effect],
-            mask,
-            floor,
-            [fits[sc.effect].values, *_seeds(specs[sc.effect], current.values, base_values)],
-            seed + 500 + i,
+        job(
             sc.effect,
+            500 + i,
             settings.candidate_screen,
+            [fits[sc.effect].values, *_seeds(specs[sc.effect], current.values, base_values)],
         )
         for i, sc in enumerate(lead)
+        if settings.candidate_screen > 0
     ]
-    for eid, f in _fits_of(problem, specs, mask, floor, _refit_all(gjobs, settings, pool)).items():
+    for eid, f in _fits_of(
+        problem, specs, mask, floor, current, _refit_all(gjobs, settings, pool)
+    ).items():
         if f.m2ll < fits[eid].m2ll:
             fits[eid] = f
     return fits, lead
 
 
-def _fits_of(problem, specs, mask, floor, results: Mapping[str, dict]) -> dict[str, Fit]:
-    """The workers' refits, evaluated here."""
-    return {eid: fit_at(problem, specs[eid], mask, floor, vals) for eid, vals in results.items()}
+def _fits_of(problem, specs, mask, floor, current: Fit, results: Mapping) -> dict[str, Fit]:
+    """The workers' refits, evaluated here (those reported at the current model: its fit)."""
+    out = {}
+    for eid, (vals, at_cur) in results.items():
+        if at_cur:
+            out[eid] = at_current(current, specs[eid], problem, mask, vals)
+        else:
+            out[eid] = fit_at(problem, specs[eid], mask, floor, vals)
+    return out
 
 
 def _scores(fits, current: Fit, floor, structured, sig) -> list[Score]:
@@ -594,15 +624,6 @@ def _improve_current(problem, spec, mask, floor, current: Fit, fits, lead) -> Fi
     ]
     best = local_fit(ev, floor, starts)
     return best if best.m2ll < current.m2ll - 1e-6 * abs(current.m2ll) else None
-
-
-def _fit_with_off(problem, spec, mask, floor, current: Fit, eid: str) -> Fit:
-    """A candidate at the current optimum with its effect at its off values (the nested point:
-    never worse than the current model)."""
-    ev = Evaluator(problem, spec, mask)
-    off = {n: (current.values.get(n, _defaults(ev)[n])) for n in ev.names}
-    fit = fit_at(problem, spec, mask, floor, {**off, **current.values})
-    return fit
 
 
 def _transfer(sib: FitProblem, scores, specs, fits, current: Fit, spec: ModelSpec, floor0) -> None:

@@ -101,6 +101,11 @@ class ModelSpec:
             starts=starts,
         )
 
+    def fixing(self, values: Mapping[str, float]) -> ModelSpec:
+        """The spec with ``values`` held (no longer free): a slice of it at fixed values."""
+        free = tuple(n for n in self.free if n not in values)
+        return replace(self, free=free, fixed={**self.fixed, **dict(values)})
+
     def describe(self) -> str:
         eff = ", ".join(self.effects) if self.effects else "no effect"
         return f"baseline + {eff}" if self.effects else "baseline"

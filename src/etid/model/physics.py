@@ -253,9 +253,13 @@ def viscous_coefficient(L, K_drag, K2_drag):
     return 2.0 * (K_drag + L * K2_drag)
 
 
-def drag_force(L, L_dot, K_drag, K2_drag, F_end):
-    """F_D = max(2(K_D + L·K_2D)·L̇, F_end) [N] (eq. 16)."""
-    return smax(viscous_coefficient(L, K_drag, K2_drag) * L_dot, F_end, SCALE_FORCE_N)
+def drag_force(L, L_dot, K_drag, K2_drag, F_end, K_v2):
+    """F_D = max(2(K_D + L·K_2D)·L̇ + K_v2·max(0, L̇)·L̇, F_end) [N] (eq. 16; the quadratic
+    wall drag K_v2 is not in the seed: a test effect outside the diagnosis's library, 0 by
+    default)."""
+    viscous = viscous_coefficient(L, K_drag, K2_drag) * L_dot
+    quadratic = K_v2 * ramp(L_dot, SCALE_SPEED_M_S) * L_dot
+    return smax(viscous + quadratic, F_end, SCALE_FORCE_N)
 
 
 def inner_mass(L, mass_per_m, extra_m, floor_kg):
@@ -473,7 +477,7 @@ def algebra(t, L, L_dot, theta, theta_dot, N1, N2, V_et, p, o, L_tab, R_tab):
     F_end = end_stop_force(
         L, p[PARAM.Lmax], o.end_stop_exponent, P_source, P_atm, A, o.end_stop_half_gauge
     )
-    F_drag = drag_force(L, L_dot, K1, K2, F_end)
+    F_drag = drag_force(L, L_dot, K1, K2, F_end, p[PARAM.Kdrag_v2])
     M_T = inner_mass(L, p[PARAM.et_MPM], o.inner_mass_extra_m, o.inner_mass_min_kg)
     a_taut = accel_growing_taut(
         F_ever, F_drag, F_brake, M_T, J, r, o.taut_mass_coeff, o.taut_inertia_coeff

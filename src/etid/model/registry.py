@@ -395,6 +395,18 @@ _PARAMETERS: tuple[Parameter, ...] = (
         domain=nonnegative(10.0),
     ),
     _p(
+        "Kdrag_v2",
+        "K_v2",
+        "N·s²/m²",
+        ROLE_KNOWN,
+        0.0,
+        "quadratic (wall) drag K_v2·L̇·|L̇| on the tip, growing with the speed squared (0 = "
+        "none; a test effect outside the diagnosis's library)",
+        "etid.diagnose benchmark",
+        wide_bounds=(0.0, 200.0),
+        domain=nonnegative(1.0e4),
+    ),
+    _p(
         "supply_sine_Pa",
         "A_s",
         "Pa",

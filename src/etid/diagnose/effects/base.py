@@ -13,6 +13,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+Comoving = Callable[[Mapping[str, float], float, Mapping[str, float]], dict[str, float]]
+"""(values, change of an effect's magnitude, context) → values moved with it."""
+
 
 @dataclass(frozen=True)
 class Free:
@@ -31,6 +34,13 @@ class Free:
     relative: bool = False
     plausible_alt: tuple[float, float] | None = None
     """A second plausible range (e.g. gains below and above 1); the benchmark picks either."""
+    off: float | None = None
+    """The value that gives the baseline back (None: the value the current model holds, i.e.
+    the baseline's fixed value, the rig's or the registry default; relative: multiple of it)."""
+    limit: bool = False
+    """The off value lies outside ``bounds`` and is reached only in the limit (the
+    compartments merge as the link resistance → 0): a refit can get arbitrarily close to the
+    current model, so its likelihood is never below it."""
 
 
 @dataclass(frozen=True)
@@ -59,10 +69,30 @@ class Effect:
     start: Callable[[Mapping[str, float], Mapping[str, float]], dict[str, float]] | None = None
     """Start values of its parameters from the current values and the rig's (for parameters
     that take over from baseline ones, e.g. force thresholds from pressure thresholds)."""
+    comoving: Comoving | None = None
+    """How the other parameters move with the magnitude so that the readings stay the same
+    to first order — (values, change of the magnitude, context: the rig's values and
+    ``L_mid_m``, the data's middle length) → the moved values. The direction the current
+    model absorbs the effect along (a pressure offset moves Psource and the thresholds with
+    it); the refit grows the effect along it (:mod:`etid.diagnose.nested`)."""
+    magnitude: str | None = None
+    """The parameter that grows the effect from off (scanned and continued; default the
+    first freed parameter; None with no parameter: an option switch)."""
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
         return tuple(f.name for f in self.frees)
+
+    @property
+    def magnitude_name(self) -> str | None:
+        """The effect's magnitude parameter (see ``magnitude``)."""
+        if self.magnitude is not None:
+            return self.magnitude
+        return self.frees[0].name if self.frees else None
+
+    def free(self, name: str) -> Free:
+        """The freed parameter ``name``."""
+        return next(f for f in self.frees if f.name == name)
 
     @property
     def n_extra(self) -> int:

@@ -17,6 +17,17 @@ def _start(values: Mapping[str, float], rig: Mapping[str, float]) -> dict[str, f
     }
 
 
+def _comoving(values: Mapping[str, float], d: float, ctx: Mapping[str, float]) -> dict:
+    """The force thresholds F_break0 − ½·dF1dL·L and F_halt0 + ½·dF1dL·L (eq. 20) tilt
+    about the data's middle length."""
+    out = dict(values)
+    if "F_break0" in out:
+        out["F_break0"] = out["F_break0"] + 0.5 * d * ctx["L_mid_m"]
+    if "F_halt0" in out:
+        out["F_halt0"] = out["F_halt0"] - 0.5 * d * ctx["L_mid_m"]
+    return out
+
+
 EFFECT = Effect(
     id="force_switching",
     title="switching on force (eq. 20)",
@@ -34,4 +45,6 @@ EFFECT = Effect(
     benchmark=False,
     source="seed eq. 20",
     start=_start,
+    comoving=_comoving,
+    magnitude="dF1dL",
 )

@@ -9,7 +9,7 @@ EFFECT = Effect(
     signature="flow and pressure rise more slowly right after the valve opens: flow low at "
     "the start, the first break-away later; nothing changes after a few τ",
     signals=("flow", "pressure"),
-    frees=(Free("supply_ramp_s", (1e-3, 2.0), (0.05, 0.3), (0.15, 0.5)),),
+    frees=(Free("supply_ramp_s", (1e-3, 2.0), (0.05, 0.3), (0.15, 0.5), off=0.0, limit=True),),
     options=(("supply_dynamics", True),),
     source="physics.supply_pressure (option supply_dynamics)",
 )
