@@ -35,6 +35,10 @@ def main() -> None:
         "--rounds", type=int, default=None, help="selection rounds (1: only the verdict's)"
     )
     ap.add_argument("--no-save", action="store_true")
+    ap.add_argument(
+        "--only", help="comma-separated case names (e.g. leak_0,control_1): a subset, same seeds"
+    )
+    ap.add_argument("--out", default="diagnose.md", help="results file name in benchmarks/results/")
     args = ap.parse_args()
 
     from etid import __version__
@@ -47,12 +51,15 @@ def main() -> None:
     settings = Settings.fast(**kw) if args.fast else Settings(**kw)
     folder = Path(args.folder) if args.folder else Path(tempfile.mkdtemp(prefix="etid-bench-"))
     t0 = time.perf_counter()
-    out = run_benchmark(folder, args.seed, settings, controls=args.controls, progress=print)
+    only = args.only.split(",") if args.only else None
+    out = run_benchmark(
+        folder, args.seed, settings, controls=args.controls, progress=print, only=only
+    )
     wall = time.perf_counter() - t0
     text = results_markdown(out, args, wall, __version__)
     print(text)
     if not args.no_save:
-        path = Path(__file__).parent / "results" / "diagnose.md"
+        path = Path(__file__).parent / "results" / args.out
         path.write_text(text)
         print(f"wrote {path}")
 
@@ -70,6 +77,7 @@ def results_markdown(out: dict, args, wall: float, version: str) -> str:
         f"`python benchmarks/bench_diagnose.py --seed {args.seed}"
         + (" --fast" if args.fast else "")
         + (f" --rounds {args.rounds}" if args.rounds else "")
+        + (f" --only {args.only}" if args.only else "")
         + f"`: etid {version}, {platform.processor() or platform.machine()}, "
         f"{os.cpu_count()} cores, total wall {wall / 60:.0f} min.",
         "",

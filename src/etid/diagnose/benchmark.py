@@ -285,12 +285,16 @@ def run_benchmark(
     controls: int = 4,
     outside: int = 1,
     progress: Callable[[str], None] | None = None,
+    only: Sequence[str] | None = None,
 ) -> dict[str, Any]:
-    """Every case (resumable: a case whose result file exists is read back)."""
+    """Every case (resumable: a case whose result file exists is read back); ``only``: just
+    the cases of these names (their seeds as in the full benchmark)."""
     settings = settings or Settings(t_end_s=DURATION_S, transfer=False)
     folder.mkdir(parents=True, exist_ok=True)
     records = []
     for c in cases(seed, per_effect, controls, outside):
+        if only is not None and c.name not in only:
+            continue
         path = folder / f"{c.name}.diagnose.json"
         if path.is_file():
             try:
