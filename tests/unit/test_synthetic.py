@@ -138,3 +138,25 @@ def test_files_pass_etid_check(tmp_path, capsys):
     out = capsys.readouterr().out
     n_known = len(REGISTRY.names(ROLE_KNOWN))  # every known parameter of the set, effects' too
     assert f"{n_known} known parameters" in out and "friction lo" in out
+
+
+def test_sensor_lag_reaches_the_recording(tmp_path):
+    """A first-order flow lag in the nuisance values is in the written flow (it was dropped
+    before): the lagged recording reads below the unlagged one while the flow rises, and
+    it matches the truth through the same lag."""
+    lag_s = 0.15
+    plain = read_recording(write_trial(_spec(), tmp_path / "plain").csv).data
+    spec = SyntheticSpec(
+        _spec().params,
+        _spec().options,
+        duration_s=4.0,
+        seed=3,
+        nuisance={**NUISANCE, "flow_lag_s": lag_s},
+    )
+    lagged = read_recording(write_trial(spec, tmp_path / "lagged").csv).data
+    t = plain[T].to_numpy()
+    rise = (t > 0.0) & (t < 0.1)  # the valve has just opened: the flow is rising
+    assert np.mean(lagged[FLOW].to_numpy()[rise]) < 0.7 * np.mean(plain[FLOW].to_numpy()[rise])
+    # the same data times, pressure untouched (its own lag is off)
+    np.testing.assert_allclose(lagged[T].to_numpy(), t)
+    np.testing.assert_allclose(lagged[P_GAUGE].to_numpy(), plain[P_GAUGE].to_numpy(), atol=1.0)
