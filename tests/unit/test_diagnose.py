@@ -130,3 +130,26 @@ def test_diagnosis_names_a_withheld_leak(tmp_path: Path, capsys, monkeypatch) ->
 
     res = DiagnoseResult.load(saved)
     assert outcome(record, res)["correct"]
+
+
+@pytest.mark.parametrize("effect", ["sensor_lag_flow", "sensor_lag_pressure"])
+def test_benchmark_case_carries_a_sensor_lag(tmp_path: Path, effect: str) -> None:
+    """A benchmark case's sensor lag is in its data (it used to go into the parameter set,
+    which the simulator ignores): at the truth the lagged model fits better than the
+    unlagged one."""
+    from etid.data import read_recording
+    from etid.diagnose.effects import LIBRARY
+    from etid.diagnose.run import Settings, fit_at, fit_mask, floors, problem_for
+    from etid.model.registry import REGISTRY
+
+    csv, rig, record = write_case(Case(f"{effect}_t", "library", effect, {}, 11), tmp_path)
+    (name,) = LIBRARY[effect].parameter_names
+    assert record["nuisance"][name] == record["truth"][name] > 0
+    problem = problem_for(read_recording(csv, rig=rig), Settings(t_end_s=4.0))
+    mask, floor = fit_mask(problem.t), floors(problem)
+    base = {n: float(problem.base[n]) for n in REGISTRY if REGISTRY[n].in_model}
+    spec = baseline_spec(relative_to=base).with_effect(LIBRARY[effect], base)
+    truth = {**record["baseline_truth"], **record["nuisance"]}
+    with_lag = fit_at(problem, spec, mask, floor, truth).m2ll
+    without = fit_at(problem, spec, mask, floor, {**truth, name: 0.0}).m2ll
+    assert with_lag < without - 50.0

@@ -40,6 +40,7 @@ from etid.diagnose.result import DiagnoseResult
 from etid.diagnose.run import Settings, diagnose
 from etid.diagnose.spec import baseline_options
 from etid.model.options import ModelOptions
+from etid.model.registry import REGISTRY
 from etid.parameter_sets import parameter_set
 from etid.synthetic import (
     SyntheticSpec,
@@ -159,7 +160,9 @@ def write_case(case: Case, folder: Path) -> tuple[Path, Path, dict[str, Any]]:
         if e.options:
             options = options.replace(**dict(e.options))
         for k, v in truth.items():
-            if k in nuisance:
+            # sensor parameters (gain, offset, lags, delays) are nuisance values, not model
+            # parameters: in the parameter set the exact simulator would ignore them
+            if k in nuisance or not REGISTRY[k].in_model:
                 nuisance[k] = v
             else:
                 values[k] = v
