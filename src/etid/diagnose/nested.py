@@ -18,8 +18,9 @@ magnitude out of the current optimum instead:
    magnitudes (the best of each side), in steps along the grid, the other parameters refitted
    at each fixed magnitude from the previous step's optimum (or the scan's correction, when
    that starts lower): the path stays in the current optimum's basin as the effect grows.
-4. **Free refit.** Least squares of every parameter from the end of each path and from the
-   off point; the best by −2 ln L. When even that is worse than the current model (only
+4. **Free refit.** Least squares of every parameter from the end of each path, from the
+   off point and from the effect's typical values (the starts of the refit before this
+   one); the best by −2 ln L. When even that is worse than the current model (only
    possible when off is a limit outside the bounds), the effect is reported at the current
    model (:func:`at_current`): nested, it cannot do worse.
 
@@ -309,9 +310,12 @@ def nested_refit(
     floor: Mapping[str, float],
     current: Fit,
     relative_to: Mapping[str, float],
+    extra_starts: Sequence[Mapping[str, float]] = (),
 ) -> Fit:
     """The candidate ``e`` (its ``spec``) refitted from the current optimum (module
-    docstring); never worse than ``current`` for a nested effect."""
+    docstring); never worse than ``current`` for a nested effect. ``extra_starts``: full
+    value sets also refitted in step 4 (the effect's typical values at the current optimum,
+    the refit before this one: the result is never worse than theirs either)."""
     ev = Evaluator(problem, spec, mask)
     off = off_point(e, spec, current, relative_to)
     name = e.magnitude_name
@@ -339,6 +343,7 @@ def nested_refit(
         # a scanned magnitude beyond what the continuation reached (another basin)
         for i in scan_hints(sc, reached):
             starts.append(ev.z_of(sc.values(problem, spec, mask, i)))
+    starts += [ev.z_of(v) for v in extra_starts]
     best = local_fit(ev, floor, starts)
     if name is not None and best.m2ll > current.m2ll:
         return at_current(current, spec, problem, mask, off)

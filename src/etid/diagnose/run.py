@@ -283,7 +283,9 @@ def _refit_job(args: tuple) -> tuple[str, dict[str, float], float, bool]:
     problem = problem_for(trial, settings)
     current = fit_at(problem, cur_spec, mask, floor, cur_values)
     if n_screen == 0:
-        fit = nested_refit(problem, spec, LIBRARY[eid], mask, floor, current, base_values)
+        ev = Evaluator(problem, spec, mask)
+        typical = [{**_defaults(ev), **s} for s in _seeds(spec, current.values, base_values)]
+        fit = nested_refit(problem, spec, LIBRARY[eid], mask, floor, current, base_values, typical)
     else:
         fit = refit(problem, spec, mask, floor, seeds, seed, n_screen, settings.candidate_local)
     return eid, fit.values, fit.m2ll, fit.nfev == 0 and fit.m2ll == current.m2ll
