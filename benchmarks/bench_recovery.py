@@ -31,22 +31,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from etid.fitting.options import DEFAULT_FREE
+
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "out" / "recovery"
 RESULTS = HERE / "results"
 SIGNALS = ("pressure_kPa", "flow_Lmin", "length_mm")
-DRAWN = (
-    "Psource",
-    "Rsource",
-    "ET_Res_ratio",
-    "Kdrag",
-    "K2drag",
-    "PBA_static",
-    "PHalt_dyn",
-    "threshold_taper",
-    "Tau_coulomb",
-    "Lmax",
-)
+DRAWN = DEFAULT_FREE
+"""The parameters drawn at random: the fit's free ones."""
 TORQUE = {"lo": (0.5e-3, 4e-3), "hi": (6e-3, 20e-3)}
 """Brake torque ranges [N·m] of the 'lo' and 'hi' friction draws (inside the prior range)."""
 
@@ -161,11 +153,20 @@ def fit_one(job: dict) -> dict:
         "--force",
         *job["extra"],
     ]
-    saved = stem.parent / f"fits_{job['tag']}" / f"{stem.name}.json"
+    trial = read_recording(stem.with_suffix(".csv"), rig=stem.with_suffix(".toml"))
+    fits_root = stem.parent / f"fits_{job['tag']}"
+
+    def saved() -> Path | None:
+        """The fit `etid fit` saved for this file: named by the file's user id, in the folder
+        of its kind under the fits' root (newest, if several kinds were fitted)."""
+        found = sorted(fits_root.rglob(f"{trial.id}.json"), key=lambda q: q.stat().st_mtime)
+        return found[-1] if found else None
+
     if job.get("rescore"):
-        if not saved.is_file():
+        path = saved()
+        if path is None:
             return {"trial": stem.name, "status": "not fitted"}
-        res = FitResult.load(saved)
+        res = FitResult.load(path)
         wall = float(res.wall_time_s)
     else:
         buf = io.StringIO()
@@ -174,10 +175,10 @@ def fit_one(job: dict) -> dict:
             rc = cli.main(argv)
         wall = time.perf_counter() - t0
         (stem.parent / f"{stem.name}.{job['tag']}.log").write_text(buf.getvalue())
-        if rc != 0:
+        path = saved()
+        if rc != 0 or path is None:
             return {"trial": stem.name, "status": f"exit {rc}", "wall_s": wall}
-        res = FitResult.load(saved)
-    trial = read_recording(stem.with_suffix(".csv"), rig=stem.with_suffix(".toml"))
+        res = FitResult.load(path)
     opts = FitOptions.from_dict(res.fit_options)
     truth = truth_scores(trial, stem.with_suffix(".truth.json"), opts).as_dict()
     fitted = res.rmse["exact"].as_dict()
@@ -198,6 +199,8 @@ def fit_one(job: dict) -> dict:
     opt = res.solver.optimum
     row["verdict"] = "n/a" if opt is None else ("reached" if opt.reached else "not confirmed")
     row["n_agree"] = "" if opt is None else f"{opt.n_agree}/{opt.n_runs}"
+    ratios = getattr(opt, "noise_ratio", None) or {}
+    row["max_noise_ratio"] = max(ratios.values()) if ratios else np.nan
     for n in res.free:
         tv = ps[n]
         row[f"relerr_{n}"] = (res.parameters[n] - tv) / tv if tv else np.nan
@@ -213,10 +216,12 @@ def summarise(df: pd.DataFrame, bounds: str, args: argparse.Namespace) -> str:
         f"# Recovery benchmark ({bounds} bounds)",
         "",
         f"`python benchmarks/bench_recovery.py --n {args.n} --seed {args.seed} --bounds {bounds}"
+        + (f" --only {args.only}" if args.only else "")
+        + (" --rescore" if args.rescore else "")
         + (f" {' '.join(args.fit_args)}" if args.fit_args else "")
         + "`",
         "",
-        f"- trials: {n} ({len(ok)} fitted)",
+        f"- trials: {len(df)} of the {args.n} drawn ({n} fitted)",
         f"- within 1.2× of the truth's RMSE on every signal: {w12}/{n} ({100 * w12 / n:.0f} %)",
         f"- within 2× on every signal: {w2}/{n} ({100 * w2 / n:.0f} %)",
         f"- fit's verdict 'optimum reached': {int((ok['verdict'] == 'reached').sum())}/{len(ok)}",
@@ -290,10 +295,15 @@ def main(argv: list[str] | None = None) -> int:
                 "rescore": args.rescore,
             }
         )
-    if args.only:
-        keep = {int(k) for k in args.only.split(",")}
-        jobs = [j for i, j in enumerate(jobs) if i in keep]
+    if args.only:  # in the order given
+        jobs = [jobs[int(k)] for k in args.only.split(",")]
     rows = []
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    name = f"recovery_{args.bounds}{args.suffix}"
+
+    def save_rows() -> None:  # after every trial: a stopped run keeps what it measured
+        pd.DataFrame(rows).to_csv(RESULTS / f"{name}.csv", index=False)
+
     if args.jobs > 1:
         with ProcessPoolExecutor(args.jobs) as ex:
             for r in ex.map(fit_one, jobs):
@@ -305,10 +315,9 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps({k: r.get(k) for k in ("trial", "worst_ratio", "verdict", "wall_s")}))
             sys.stdout.flush()
             rows.append(r)
+            save_rows()
+    save_rows()
     df = pd.DataFrame(rows)
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    name = f"recovery_{args.bounds}{args.suffix}"
-    df.to_csv(RESULTS / f"{name}.csv", index=False)
     text = summarise(df, args.bounds, args)
     (RESULTS / f"{name}.md").write_text(text)
     print(text)

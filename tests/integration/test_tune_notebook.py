@@ -1,4 +1,4 @@
-"""The tuner displays inside Jupyter: ``notebooks/03_tune.py`` runs top to bottom in a kernel
+"""The tuner displays inside Jupyter: ``notebooks/05_tune.py`` runs top to bottom in a kernel
 (nbclient) and its display cell carries Panel's output (the page's model, for the browser's
 Jupyter front end to render)."""
 
@@ -14,7 +14,7 @@ pytest.importorskip("panel", reason="etid tune needs the [tune] extra (panel, bo
 import jupytext
 import nbclient
 
-NOTEBOOK = Path(__file__).resolve().parents[2] / "notebooks" / "03_tune.py"
+NOTEBOOK = Path(__file__).resolve().parents[2] / "notebooks" / "05_tune.py"
 PANEL_MIME = "application/vnd.holoviews_exec.v0+json"
 
 

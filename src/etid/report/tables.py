@@ -36,11 +36,23 @@ def describe_kind(kind: dict[str, object]) -> str:
     )
 
 
+def _other_result(path: Path) -> bool:
+    """Whether a JSON file beside the fits is another of etid's saved results (an
+    identification ``<trial>.identify.json``, a diagnosis ``<trial>.diagnose.json``, ...): by
+    its schema, so that reports pass over it without a warning."""
+    try:
+        schema = json.loads(path.read_text()).get("schema")
+    except (OSError, ValueError, AttributeError):
+        return False  # unreadable: FitResult.load names the problem
+    return isinstance(schema, str) and schema.startswith("etid.") and schema != FitResult.SCHEMA
+
+
 def load_fits(directory: Path | None = None) -> list[FitResult]:
     """The saved fits of a folder (``<trial>.json``), every file read through
     :class:`FitResult` (schema, checksum, types, domains).
 
-    A file that cannot be used is skipped with a warning naming it; fits of different kinds
+    Other saved results beside them (identifications, diagnoses) are passed over; a file
+    that cannot be used is skipped with a warning naming it; fits of different kinds
     (model options, bounds, budget: :func:`fit_kind`) are refused together, naming two files
     that differ, so that no table mixes them.
 
@@ -58,6 +70,8 @@ def load_fits(directory: Path | None = None) -> list[FitResult]:
     fits: list[FitResult] = []
     kinds: dict[str, tuple[Path, dict[str, object]]] = {}
     for f in files:
+        if _other_result(f):
+            continue
         try:
             fit = FitResult.load(f)
             kind = fit_kind(fit)
@@ -229,6 +243,30 @@ def _cost_at(fit: FitResult, sigma: dict[str, float]) -> float:
     pr = problem_from_result(fit, load_trial(fit.trial_id))
     pr.sigma = dict(sigma)
     return pr.evaluate(fit.values)[0]
+
+
+def noise_table(directory: Path | None = None) -> pd.DataFrame:
+    """Each fit's exact residual RMS against the data's own point-to-point noise
+    (:meth:`~etid.fitting.problem.FitProblem.data_noise`), per signal: how far the fit is from
+    "as good as the data allow". The lab's files are smoothed, which lowers their
+    point-to-point noise; a fit at the truth of a lab-like synthetic trial is a few times above
+    it (``python benchmarks/bench_noise.py``)."""
+    from etid.fitting.problem import problem_from_result
+    from etid.trials import load_trial
+
+    rows = []
+    for fit in load_fits(directory):
+        pr = problem_from_result(fit, load_trial(fit.trial_id))
+        noise = pr.in_report_units(pr.data_noise()).as_dict()
+        rmse = pr.exact_scores(fit.values).as_dict()
+        row: dict[str, object] = {"trial": fit.trial_id}
+        for s in ("pressure_kPa", "flow_Lmin", "length_mm"):
+            row[f"noise_{s}"] = noise[s]
+            row[f"rmse_{s}"] = rmse[s]
+        for s, short in (("pressure_kPa", "P"), ("flow_Lmin", "flow"), ("length_mm", "L")):
+            row[f"{short}_x_noise"] = rmse[s] / noise[s]
+        rows.append(row)
+    return pd.DataFrame(rows)
 
 
 def gain_report(
