@@ -220,24 +220,23 @@ def add_batch(p: argparse.ArgumentParser) -> None:
 
 
 # ---- argument types: refused in one line, never replaced by a default ------------------------
-def positive_int(text: str) -> int:
+def _int_at_least(text: str, lowest: int) -> int:
+    """``text`` as an integer ≥ ``lowest``, else an argparse error naming both."""
     try:
         v = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected an integer ≥ 1") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected an integer ≥ 1")
+        raise argparse.ArgumentTypeError(f"{text!r}: expected an integer ≥ {lowest}") from None
+    if v < lowest:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected an integer ≥ {lowest}")
     return v
+
+
+def positive_int(text: str) -> int:
+    return _int_at_least(text, 1)
 
 
 def nonnegative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected an integer ≥ 0") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected an integer ≥ 0")
-    return v
+    return _int_at_least(text, 0)
 
 
 def positive_float(text: str) -> float:

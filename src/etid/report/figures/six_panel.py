@@ -39,7 +39,7 @@ length − ``L_offset``).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -441,12 +441,20 @@ def phase_panel(ax: Axes, d: PanelData) -> Axes:
     return finish_axes(ax)
 
 
+def _runs_and_data(
+    ax: Axes, d: PanelData, model_value: Callable[[pd.DataFrame], np.ndarray], data_column: str
+) -> None:
+    """A time panel's curves: each run's ``model_value`` of its trajectory frame, then the
+    data's ``data_column`` (in the same units) where there are data."""
+    for r in d.runs:
+        ax.plot(r.t, model_value(r.frame), **_style(r))
+    if d.data is not None:
+        ax.plot(d.data["t"], d.data[data_column], **_data_style(d))
+
+
 def flow_panel(ax: Axes, d: PanelData) -> Axes:
     """Source flow [L/min] against time; data ÷ the flow gain; the initial spike off scale."""
-    for r in d.runs:
-        ax.plot(r.t, r.frame["f_source"].to_numpy(float) * _LPM, **_style(r))
-    if d.data is not None:
-        ax.plot(d.data["t"], d.data["flow_Lmin"], **_data_style(d))
+    _runs_and_data(ax, d, lambda f: f["f_source"].to_numpy(float) * _LPM, "flow_Lmin")
     handles = []
     if d.flow_limits is not None:
         ax.set_ylim(*d.flow_limits)
@@ -463,10 +471,7 @@ def pressure_panel(ax: Axes, d: PanelData) -> Axes:
 
     The range is the pressures'; a threshold entirely outside it is named, not drawn to scale.
     """
-    for r in d.runs:
-        ax.plot(r.t, _gauge_kPa(d, r.frame["P_sensor"]), **_style(r))
-    if d.data is not None:
-        ax.plot(d.data["t"], d.data["P_kPa"], **_data_style(d))
+    _runs_and_data(ax, d, lambda f: _gauge_kPa(d, f["P_sensor"]), "P_kPa")
     handles, main = [], d.main
     if main is not None and len(main.t):
         sensed = main.frame["P_sensor"].to_numpy(float)
@@ -500,10 +505,7 @@ def pressure_panel(ax: Axes, d: PanelData) -> Axes:
 
 def length_panel(ax: Axes, d: PanelData) -> Axes:
     """Everted length [mm]; the crumple length where it is resolved (> 0.1 mm)."""
-    for r in d.runs:
-        ax.plot(r.t, r.frame["L"].to_numpy(float) * _MM, **_style(r))
-    if d.data is not None:
-        ax.plot(d.data["t"], d.data["L_mm"], **_data_style(d))
+    _runs_and_data(ax, d, lambda f: f["L"].to_numpy(float) * _MM, "L_mm")
     handles, main = [], d.main
     if main is not None and len(main.t):
         lc = main.frame["Lc"].to_numpy(float)
@@ -564,10 +566,7 @@ def volume_panel(ax: Axes, d: PanelData) -> Axes:
 
 def velocity_panel(ax: Axes, d: PanelData) -> Axes:
     """Growth speed [mm/s]: the model's L̇, the reel encoder's."""
-    for r in d.runs:
-        ax.plot(r.t, r.frame["L_dot"].to_numpy(float) * _MM, **_style(r))
-    if d.data is not None:
-        ax.plot(d.data["t"], d.data["L_dot_mm_s"], **_data_style(d))
+    _runs_and_data(ax, d, lambda f: f["L_dot"].to_numpy(float) * _MM, "L_dot_mm_s")
     ax.set_ylabel("growth speed [mm/s]")
     return finish_axes(ax)
 
