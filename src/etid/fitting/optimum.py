@@ -16,9 +16,17 @@ search, from its own random seed:
    thousandths of the bounds wide in some directions), twice, at the fit's step.
 
 Steps 1–2 run at :data:`COARSE_DT_S` (twice the fit's step: J at the truth of the synthetic
-trials changes by less than 0.6), step 3 at the fit's step. Where the data show no start of
-growth, a run starts instead from a Latin-hypercube screen of the free-running J. The best
-point of every run is finished by a last local search.
+trials changes by less than 0.6), step 3 at the fit's step.
+
+**Free-running runs**, besides: a Latin-hypercube screen of the free-running J, and CMA-ES from
+its :data:`N_FREE_RUNS` best distinct points (at the coarse step, then the local search at the
+fit's). On recordings the model cannot follow the data's switching as a forced run does: the
+thresholds that reproduce the forced run's switching may lie in a worse basin than thresholds
+that give up one burst's timing for the rest (tube3_t3: J −7.53 from the forced runs, −9.58 from
+the screen). Where the data show no start of growth these are the only runs. The best point of
+every run or proposal is finished by a last search of what a forced run does not see
+(:data:`UNSEEN_WHEN_FORCED`, at the fit's step: a local search with small steps does not leave
+the basin of a misplaced end stop) and a last local search.
 
 **Verdict** (:func:`verdict`): the optimum is taken as reached when at least two independent
 runs end within :data:`AGREE_TOL` of the best J, and the fit then reports for each signal
@@ -54,6 +62,16 @@ UNSEEN_WHEN_FORCED = (*THRESHOLDS, "Lmax")
 forced run stops the tip before it (a last stop in the data may be either)."""
 END_STOP_OVERSHOOT = 1.03
 """A tip held by the end stop comes to rest a few per cent beyond Lmax ((L/Lmax)¹⁷ force)."""
+FORCED_AGREE_TOL = 0.05
+"""Continued forced starts that end within this of the best forced J agree (a tenth of
+:data:`AGREE_TOL`: the forced likelihood is smooth, so one basin ends at one J)."""
+N_FREE_RUNS = 2
+"""Free-running runs from the screen of the free-running J (module docstring), besides the
+forced ones."""
+FREE_SIGMA = 0.1
+"""Initial CMA-ES step of a free-running run, in unit coordinates."""
+FREE_MIN_DIST = 0.15
+"""Free-running runs start at least this far apart (unit coordinates, largest difference)."""
 
 
 def unseen_search(
@@ -112,6 +130,7 @@ DEFAULT_BUDGET = {
     "local_fevals": 3000,
     "final_fevals": 3000,
     "free_screen": 4000,
+    "free_fevals": 3000,
 }
 """Exact-simulator runs per stage (see :func:`search`)."""
 
@@ -147,19 +166,31 @@ def _starts(
             )
         ]
         # the best screened starts are continued before the runs are chosen: the screen's
-        # ranking is a poor guide to where a forced fit ends (different mechanics basins)
+        # ranking is a poor guide to where a forced fit ends (different mechanics basins);
+        # once two continued starts agree on the best J, that basin is taken as found
+        refined: list[float] = []
         for i, s in enumerate(_distinct(screened, budget["refined_starts"])):
             J, u = ev.forced_refine(obj, s.u, budget["forced_fevals"], seed + 1000 * k + 31 * i)
             out.append(_Start(J, u, obj, e, refined=True))
+            refined.append(J)
+            if sum(1 for Jr in refined if Jr - min(refined) <= FORCED_AGREE_TOL) >= 2:
+                break
         out.extend(screened)
-    if not variants:
-        obj = ExactObjective(problem, start, dt=COARSE_DT_S)
-        n = budget["free_screen"]
-        U = qmc.LatinHypercube(d=obj.dim, seed=np.random.default_rng(seed)).random(n)
-        J = np.array(obj.batch(U))
-        out = [_Start(float(J[i]), U[i], obj, None) for i in np.argsort(J)]
     out.sort(key=lambda s: s.J)
     return out
+
+
+def _free_starts(
+    problem: FitProblem, start: Mapping[str, float], budget: Mapping[str, int], seed: int
+) -> list[_Start]:
+    """Starts of the free-running runs: a Latin-hypercube screen of the free-running J at the
+    coarse step, best first."""
+    obj = ExactObjective(problem, start, dt=COARSE_DT_S)
+    U = qmc.LatinHypercube(d=obj.dim, seed=np.random.default_rng(seed)).random(
+        budget["free_screen"]
+    )
+    J = np.array(obj.batch(U))
+    return [_Start(float(J[i]), U[i], obj, None) for i in np.argsort(J)]
 
 
 def _distinct(starts: Sequence[_Start], n: int, min_dist: float = 0.05) -> list[_Start]:
@@ -199,7 +230,7 @@ def one_run(
         stages["thresholds"] = J
         candidate = v
     else:
-        Jc, uc = cmaes(s.obj, s.u, 0.05, budget["forced_fevals"], seed)
+        Jc, uc = cmaes(s.obj, s.u, FREE_SIGMA, budget["free_fevals"], seed)
         candidate = {**start, **s.obj.values(uc)}
         stages["coarse"] = Jc
     nfev = s.obj.nfev - n0 + budget["unseen_fevals"]
@@ -222,9 +253,11 @@ def search(
     proposals: Sequence[Mapping[str, float]] = (),
     progress: Progress | None = None,
 ) -> SearchResult:
-    """Runs of the search from the ``n_runs`` best distinct starts (:func:`_starts`), one
-    more while fewer than two agree (up to twice as many); the best point of any run, or of
-    the ``proposals`` (e.g. a multiple-shooting fit), finished by a last local search."""
+    """Forced runs from the ``n_runs`` best distinct starts (:func:`_starts`), one more while
+    fewer than two agree (up to twice as many), and :data:`N_FREE_RUNS` free-running runs
+    (:func:`_free_starts`); the best point of any run, or of the ``proposals`` (e.g. a
+    multiple-shooting fit), finished by :func:`unseen_search` and a last local search. Without
+    starts of growth in the data, ``n_runs`` free-running runs only."""
     t0 = time.perf_counter()
     budget = {**DEFAULT_BUDGET, **(budget or {})}
     events = ev.find_events(problem)
@@ -238,33 +271,50 @@ def search(
         )
     starts = _starts(problem, start, variants, budget, seed)
     nfev = sum(o.nfev for o in {id(s.obj): s.obj for s in starts}.values())
-    if progress:
+    if progress and starts:
         progress(
-            f"{len(starts)} short {'forced' if variants else 'free-running'} runs: best J "
+            f"{len(starts)} short forced runs: best J "
             + ", ".join(f"{s.J:.4g}" for s in starts[:4])
             + f" ({time.perf_counter() - t0:.1f} s)"
         )
-    chosen = _distinct(starts, 2 * n_runs)
     runs: list[RunResult] = []
-    for k, s in enumerate(chosen):
-        if len(runs) >= n_runs and _n_agree(runs, min(r.J for r in runs)) >= 2:
-            break
-        r = one_run(problem, start, s, budget, seed + 7919 * (k + 1))
+
+    def run(s: _Start) -> None:
+        nonlocal nfev
+        r = one_run(problem, start, s, budget, seed + 7919 * (len(runs) + 1))
         runs.append(r)
         nfev += r.nfev
         if progress:
             progress(
-                f"run {k + 1}: "
+                f"run {len(runs)} ({'forced' if s.events is not None else 'free-running'}): "
                 + " → ".join(f"{name} J {J:.4g}" for name, J in r.stages.items())
                 + f" ({r.nfev} simulations, {r.wall_time_s:.1f} s)"
             )
-    # the last local search from the best point of any run or proposal
+
+    for s in _distinct(starts, 2 * n_runs):
+        if len(runs) >= n_runs and _n_agree(runs, min(r.J for r in runs)) >= 2:
+            break
+        run(s)
+    free = _free_starts(problem, start, budget, seed + 4241)
+    nfev += free[0].obj.nfev  # the screen's simulations (points that break the gap are not run)
+    if progress:
+        progress(
+            f"{len(free)} free-running points screened: best J "
+            + ", ".join(f"{s.J:.4g}" for s in free[:4])
+        )
+    for s in _distinct(free, N_FREE_RUNS if variants else n_runs, FREE_MIN_DIST):
+        run(s)
+    # the best point of any run or proposal: what a forced run does not see searched again,
+    # at the fit's step, then the last local search
     fine = ExactObjective(problem, start)
     for p in proposals:
         fine(fine.z_of({**start, **p}))
     best = min(runs, key=lambda r: r.J)
-    u0 = fine.z_of(best.values) if best.J <= fine.best[0] else fine.z_of(fine.best[1])
-    local_search(fine, u0, budget["final_fevals"], seed + 99991)
+    if best.J <= fine.best[0]:
+        fine(fine.z_of(best.values))
+    _, v = unseen_search(problem, fine.best[1], budget["unseen_fevals"], seed + 4243, fine.dt)
+    fine(fine.z_of(v))
+    local_search(fine, fine.z_of(fine.best[1]), budget["final_fevals"], seed + 99991)
     J, values = fine.full_values(fine.best[1])
     return SearchResult(
         J=J,

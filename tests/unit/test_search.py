@@ -1,0 +1,59 @@
+"""The global search's runs: forced and free-running runs both run, and the search keeps the
+best point of any run or proposal (a small budget: the logic, not the recovery)."""
+
+from __future__ import annotations
+
+import pytest
+
+from etid.data import read_recording
+from etid.fitting import optimum
+from etid.fitting.objective import ExactObjective
+from etid.fitting.options import FitOptions
+from etid.fitting.problem import FitProblem, base_parameter_set
+from etid.model.options import preset
+from etid.parameter_sets import parameter_set
+from etid.synthetic import SyntheticSpec, truth_values, write_trial
+
+SMALL = {
+    "screen_starts": 2,
+    "refined_starts": 1,
+    "screen_fevals": 60,
+    "forced_fevals": 120,
+    "unseen_fevals": 60,
+    "local_fevals": 120,
+    "final_fevals": 60,
+    "free_screen": 200,
+    "free_fevals": 120,
+}
+
+
+@pytest.fixture(scope="module")
+def problem_and_truth(tmp_path_factory):
+    mo = preset("evtmod", compartments=1, initial_moles_exclude_supply_line=False)
+    truth = parameter_set("demo").with_values(name="truth")
+    nuisance = {"flow_gain": 0.1, "P_offset": 250.0, "L_offset": -0.05, "t_start": -0.08}
+    spec = SyntheticSpec(truth, mo, duration_s=3.0, seed=5, nuisance=nuisance)
+    files = write_trial(spec, tmp_path_factory.mktemp("search") / "syn")
+    trial = read_recording(files.csv, rig=files.rig)
+    problem = FitProblem(trial, FitOptions(), mo, base_parameter_set(trial, mo))
+    return problem, truth_values(files.truth)
+
+
+def test_search_runs_forced_and_free_running_runs(problem_and_truth):
+    problem, _ = problem_and_truth
+    res = optimum.search(problem, problem.start_values(), n_runs=1, seed=1, budget=SMALL)
+    kinds = ["forced" if "forced" in r.stages else "free" for r in res.runs]
+    assert "forced" in kinds
+    assert kinds.count("free") == optimum.N_FREE_RUNS
+    assert all("coarse" in r.stages for r in res.runs if "forced" not in r.stages)
+    assert res.J <= min(r.J for r in res.runs) + 1e-9
+
+
+def test_search_is_never_worse_than_a_proposal(problem_and_truth):
+    problem, truth = problem_and_truth
+    start = problem.start_values()
+    J_truth, _ = ExactObjective(problem, start).full_values({**start, **truth})
+    res = optimum.search(
+        problem, start, n_runs=1, seed=2, budget=SMALL, proposals=[{**start, **truth}]
+    )
+    assert res.J <= J_truth + 1e-9
