@@ -78,6 +78,7 @@ th { color: #555; font-weight: 600; }
 
 class ClipOverlays(pn.custom.JSComponent):
     """An invisible component whose JavaScript clips the panels' live lines to their frames
+    and spares a slider move's repaint BokehJS's re-measuring of the axes
     (:data:`etid.tune.panels.CLIP_OVERLAYS_JS`)."""
 
     _esm = CLIP_OVERLAYS_JS
@@ -289,7 +290,12 @@ class TuneApp:
         s.param.update(start=a, end=b, step=scales.position_step(spec), label=scales.title(spec))
 
     def refresh(self, changed: set[str] | frozenset[str] = frozenset()) -> None:
-        """Re-simulate with the current values and redraw what depends on them."""
+        """Re-simulate with the current values and redraw what depends on them: one message
+        to the browser (the panels' data, the load line and the read-out together)."""
+        with pn.io.hold():
+            self._refresh(changed)
+
+    def _refresh(self, changed: set[str] | frozenset[str]) -> None:
         t0 = time.perf_counter()
         run = self.backend.simulate(self.values)
         t1 = time.perf_counter()

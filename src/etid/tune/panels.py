@@ -77,6 +77,33 @@ export function render({ model }) {
     if (!Object.prototype.hasOwnProperty.call(proto, "needs_clip")) {
       Object.defineProperty(proto, "needs_clip", { get() { return true }, configurable: true })
     }
+    // A repaint of overlay glyphs only (a slider move: new simulation data, same ranges)
+    // cannot change the size of the axes: skip BokehJS's check of every side panel's size,
+    // which measures every tick label and reads computed styles (most of the page's script
+    // time per move, benchmarks/bench_tune.py).
+    const { PlotView } = Bokeh.require("models/plots/plot_canvas")
+    const { DataRange1d } = Bokeh.require("models/ranges/data_range1d")
+    const plot = PlotView.prototype
+    if (!plot._etid_repaint) {
+      const repaint = plot.repaint
+      plot._etid_repaint = repaint
+      plot.repaint = function () {
+        const painters = this._invalidated_painters
+        const name = this.model.name
+        if (typeof name === "string" && name.startsWith("tune-panel-") && !this._needs_layout &&
+            !this._invalidate_all && painters.size > 0 &&
+            [...painters].every((view) => view.model.level === "overlay")) {
+          // the same goes for data ranges when the plot has none (the tuner's are Range1d)
+          const { x_ranges, y_ranges } = this.frame
+          if (![...x_ranges.values(), ...y_ranges.values()].some((r) => r instanceof DataRange1d)) {
+            this._range_manager.invalidate_dataranges = false
+          }
+          this.paint()
+        } else {
+          repaint.call(this)
+        }
+      }
+    }
     const collect = (view, found) => {
       if (view == null) { return }
       const name = view.model != null ? view.model.name : null
@@ -101,7 +128,12 @@ export function render({ model }) {
 """
 """A Panel ``JSComponent`` body (see :mod:`etid.tune.app`) that patches BokehJS so that
 renderers of every level are clipped to their frame (glyph renderers at the ``glyph``
-level already are: nothing changes for them)."""
+level already are: nothing changes for them), and so that a tuner panel whose repaint is of
+overlay glyphs only (a slider move: new data, same ranges) skips BokehJS's checks of every
+axis's size (it measures every tick label and reads computed styles) and of data ranges the
+panels do not have: those checks were two thirds of the page's script time per move
+(benchmarks/bench_tune.py). Any other repaint (pan, zoom, new ranges, a layout) runs them
+as before."""
 PANEL_WIDTH = 500
 PANEL_HEIGHT = 285
 TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
@@ -142,32 +174,34 @@ SIM_KEYS = (
 DATA_KEYS = ("t", "P", "flow", "L", "v")
 
 
-def _clean(a: np.ndarray) -> np.ndarray:
-    """Infinite values as NaN (a gap in the line), float64."""
-    a = np.asarray(a, dtype=float)
-    return np.where(np.isfinite(a), a, np.nan)
+def _clean(a: np.ndarray, dtype: type = np.float64) -> np.ndarray:
+    """Infinite values as NaN (a gap in the line)."""
+    a = np.asarray(a, dtype=dtype)
+    return np.where(np.isfinite(a), a, dtype(np.nan))
 
 
 def sim_columns(run: Run, P_atm: float, sensed: str, two_compartments: bool) -> dict:
-    """A run's columns in display units (kPa gauge, L/min, mm, mm/s, L), data time [s]."""
+    """A run's columns in display units (kPa gauge, L/min, mm, mm/s, L), data time [s], as
+    float32: ample for the screen, and half the bytes to send and decode on every move."""
     c = run.columns
     other = "P_C1" if sensed == "P_C2" else "P_C2"
-    P_other = c[other] if two_compartments else np.full(len(run.t_s), np.nan)
-    return {
-        "t": _clean(run.t_s),
-        "P": _clean((c["P_sensor"] - P_atm) * _KPA),
-        "P_other": _clean((P_other - P_atm) * _KPA),
-        "P_ba": _clean((c["P_breakaway"] - P_atm) * _KPA),
-        "P_st": _clean((c["P_stuck"] - P_atm) * _KPA),
-        "flow": _clean(c["f_source"] * FLOW_LPM_PER_M3_S),
-        "L": _clean(c["L"] * _MM),
-        "Lc": _clean(c["Lc"] * _MM),
-        "v": _clean(c["L_dot"] * _MM),
-        "V_et": _clean(c["V_et"] * _LITRE),
-        "V_C1": _clean(c["V_C1"] * _LITRE),
-        "V_C2": _clean(c["V_C2"] * _LITRE) if two_compartments else np.full(len(run.t_s), np.nan),
-        "mode": _clean(c["mode"]),
+    empty = np.full(len(run.t_s), np.nan)
+    columns = {
+        "t": run.t_s,
+        "P": (c["P_sensor"] - P_atm) * _KPA,
+        "P_other": (c[other] - P_atm) * _KPA if two_compartments else empty,
+        "P_ba": (c["P_breakaway"] - P_atm) * _KPA,
+        "P_st": (c["P_stuck"] - P_atm) * _KPA,
+        "flow": c["f_source"] * FLOW_LPM_PER_M3_S,
+        "L": c["L"] * _MM,
+        "Lc": c["Lc"] * _MM,
+        "v": c["L_dot"] * _MM,
+        "V_et": c["V_et"] * _LITRE,
+        "V_C1": c["V_C1"] * _LITRE,
+        "V_C2": c["V_C2"] * _LITRE if two_compartments else empty,
+        "mode": c["mode"],
     }
+    return {k: _clean(v, np.float32) for k, v in columns.items()}
 
 
 def data_columns(data: Mapping[str, np.ndarray]) -> dict:
@@ -314,8 +348,17 @@ class SixPanels:
 
     # ---- updates ------------------------------------------------------------------------------
     def update_run(self, run: Run) -> None:
-        """The current simulation (every slider move)."""
-        self.sim.data = sim_columns(run, self.P_atm, self.sensed, self.two)
+        """The current simulation (every slider move): only the columns that changed are
+        replaced, and sent to the browser (time, and a one-compartment model's empty
+        columns, mostly stay as they were)."""
+        new = sim_columns(run, self.P_atm, self.sensed, self.two)
+        old = self.sim.data
+        if set(new) != set(old) or any(len(new[k]) != len(old[k]) for k in new):
+            self.sim.data = new
+            return
+        changed = {k: v for k, v in new.items() if not np.array_equal(v, old[k], equal_nan=True)}
+        if changed:
+            self.sim.data.update(changed)
 
     def update_start(self, run: Run) -> None:
         self.start.data = sim_columns(run, self.P_atm, self.sensed, self.two)
