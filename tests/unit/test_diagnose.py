@@ -153,3 +153,38 @@ def test_benchmark_case_carries_a_sensor_lag(tmp_path: Path, effect: str) -> Non
     with_lag = fit_at(problem, spec, mask, floor, truth).m2ll
     without = fit_at(problem, spec, mask, floor, {**truth, name: 0.0}).m2ll
     assert with_lag < without - 50.0
+
+
+def test_threshold_lines_recover_eq19() -> None:
+    """Eq. 19 through the bursts: onsets on P₂ − taper·L, ends on P₁ + taper·L."""
+    from etid.data.bursts import threshold_lines
+
+    L_on, L_end = np.array([0.0, 0.12, 0.25, 0.4]), np.array([0.1, 0.22, 0.37])
+    P2, P1, taper = 112_000.0, 108_500.0, 4200.0
+    got = threshold_lines(L_on, P2 - taper * L_on, L_end, P1 + taper * L_end)
+    np.testing.assert_allclose(got, (P2, P1, taper), rtol=1e-9)
+
+
+def test_diagnosis_names_a_withheld_threshold_taper(tmp_path: Path, capsys, monkeypatch) -> None:
+    """Thresholds that converge with length until they lock (from about a third of the
+    length on): the baseline's optimum has merged thresholds (no hysteresis, steady growth),
+    where the taper does nothing, so only the search from the taper read off the bursts
+    finds it. Named, with its magnitude within 10 % and inside its interval."""
+    monkeypatch.setenv("ETID_FAST", "1")
+    case = Case("taper_test", "library", "threshold_taper", {}, 9)
+    csv, rig, record = write_case(case, tmp_path)
+    code = main(
+        [
+            *("diagnose", "--data", str(csv), "--rig", str(rig), "--json", "--jobs", "1"),
+            *("--candidates", "threshold_taper,length_drag,reel_dynamics"),
+            *("--out-dir", str(tmp_path)),
+        ]
+    )
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["verdict"] == "threshold_taper"
+    sel = out["selected"][0]
+    taper, true_taper = sel["parameters"]["threshold_taper"], record["truth"]["threshold_taper"]
+    assert abs(taper - true_taper) < 0.1 * true_taper
+    lo, hi = sel["interval"]["threshold_taper"]
+    assert lo <= true_taper <= hi

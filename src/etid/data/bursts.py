@@ -71,6 +71,17 @@ def find_bursts(data, speed: float = GROWING_SPEED_M_S, min_duration_s: float = 
     )
 
 
+def threshold_lines(
+    L_onset: np.ndarray, P_onset: np.ndarray, L_end: np.ndarray, P_end: np.ndarray
+) -> tuple[float, float, float]:
+    """Eq. 19 through the bursts: the least-squares (P₂, P₁, taper) of P_onset = P₂ − taper·L
+    and P_end = P₁ + taper·L (any pressure and length units; needs an onset and an end)."""
+    A = [[1.0, 0.0, -L] for L in L_onset] + [[0.0, 1.0, L] for L in L_end]
+    y = [*P_onset, *P_end]
+    sol, *_ = np.linalg.lstsq(np.array(A), np.array(y, float), rcond=None)
+    return float(sol[0]), float(sol[1]), float(sol[2])
+
+
 def threshold_estimates(data, P_atm: float) -> dict[str, float]:
     """PBA_static, PHalt_dyn and threshold_taper [Pa, Pa, Pa/m] from the bursts (absolute
     pressures with the model's Patm); only what the data show is returned."""
@@ -80,18 +91,10 @@ def threshold_estimates(data, P_atm: float) -> dict[str, float]:
         return out
     L0 = b.L_onset[0]
     if len(b.ends) >= 1 and len(b.onsets) >= 2:
-        # joint fit: P_on = PBA − taper·ΔL, P_end = PHalt + taper·ΔL
-        Lon = b.L_onset[1:] - L0  # the first onset starts from rest: static break-away
-        Lend = b.L_end - L0
-        A, y = [], []
-        for L, P in zip(Lon, b.P_onset_gauge[1:], strict=True):
-            A.append([1.0, 0.0, -L])
-            y.append(P)
-        for L, P in zip(Lend, b.P_end_gauge, strict=True):
-            A.append([0.0, 1.0, L])
-            y.append(P)
-        sol, *_ = np.linalg.lstsq(np.array(A), np.array(y), rcond=None)
-        pba, phalt, taper = sol
+        # the first onset starts from rest: static break-away
+        pba, phalt, taper = threshold_lines(
+            b.L_onset[1:] - L0, b.P_onset_gauge[1:], b.L_end - L0, b.P_end_gauge
+        )
         out.update(PBA_static=P_atm + pba, PHalt_dyn=P_atm + phalt, threshold_taper=max(taper, 0))
     elif len(b.ends) >= 1:
         out.update(PBA_static=P_atm + b.P_onset_gauge[0], PHalt_dyn=P_atm + b.P_end_gauge[0])

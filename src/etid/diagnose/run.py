@@ -32,6 +32,7 @@ from etid._io import code_version
 from etid.constants import DEMO_TRIAL, KIND_EVERSION, PA_PER_PSI
 from etid.data import Trial, find_bursts, threshold_estimates
 from etid.diagnose.effects import LIBRARY
+from etid.diagnose.effects.base import BurstReadings
 from etid.diagnose.evaluate import SIGNALS, Evaluator
 from etid.diagnose.likelihood import rmse
 from etid.diagnose.nested import at_current, nested_refit
@@ -175,26 +176,36 @@ def data_starts(problem: FitProblem) -> list[dict[str, float]]:
     return out
 
 
-def burst_thresholds(problem: FitProblem) -> dict[str, float]:
-    """Break-away and stop thresholds [Pa abs] read off the bursts: the mean pressure peak
-    before each onset and the mean valley of each burst (the seed's manual procedure,
-    §5); the data's own threshold estimates otherwise."""
+def burst_readings(problem: FitProblem) -> BurstReadings:
+    """The pressure peak before each burst's onset and the valley during each ended burst
+    [Pa abs], with the measured length there [m] (the seed's manual procedure, §5)."""
     P_atm = problem.base["Patm"]
     data = problem.trial.window(problem.options.t_end_s).data
     b = find_bursts(data)
-    t, P = problem.t, problem.y["pressure"]
-    peaks, valleys = [], []
+    t, P, L = problem.t, problem.y["pressure"], problem.y["length"]
+    L_on, peaks, L_end, valleys = [], [], [], []
     ends = list(b.ends) + [t[-1]] * (len(b.onsets) - len(b.ends))
     for on, end in zip(b.onsets, ends, strict=True):
         before = (t >= on - 0.3) & (t <= on + 0.05)
         during = (t >= on) & (t <= end + 0.1)
         if before.any():
-            peaks.append(float(P[before].max()))
+            L_on.append(float(np.interp(on, t, L)))
+            peaks.append(P_atm + float(P[before].max()))
         if during.any() and end < t[-1]:
-            valleys.append(float(P[during].min()))
-    th = threshold_estimates(data, P_atm)
-    pba = P_atm + float(np.mean(peaks)) if peaks else th.get("PBA_static", P_atm + 11_000.0)
-    phalt = P_atm + float(np.mean(valleys)) if valleys else th.get("PHalt_dyn", pba - 4000.0)
+            L_end.append(float(np.interp(end, t, L)))
+            valleys.append(P_atm + float(P[during].min()))
+    return BurstReadings(np.array(L_on), np.array(peaks), np.array(L_end), np.array(valleys))
+
+
+def burst_thresholds(problem: FitProblem) -> dict[str, float]:
+    """Break-away and stop thresholds [Pa abs] read off the bursts: the mean pressure peak
+    before each onset and the mean valley of each burst (:func:`burst_readings`); the data's
+    own threshold estimates otherwise."""
+    P_atm = problem.base["Patm"]
+    b = burst_readings(problem)
+    th = threshold_estimates(problem.trial.window(problem.options.t_end_s).data, P_atm)
+    pba = float(np.mean(b.P_peak_Pa)) if len(b.P_peak_Pa) else th.get("PBA_static", P_atm + 11e3)
+    phalt = float(np.mean(b.P_valley_Pa)) if len(b.P_valley_Pa) else th.get("PHalt_dyn", pba - 4e3)
     return {"PBA_static": pba, "PHalt_dyn": min(phalt, pba - 500.0)}
 
 
@@ -222,6 +233,11 @@ def _seeds(spec: ModelSpec, current: Mapping[str, float], base: Mapping[str, flo
     return seeds
 
 
+LOCAL_SEEDS = 4
+"""A multi-start refit also descends from this many of its first starts (the candidate's
+nested optimum and its typical starts; further ones, e.g. the data starts, are screened)."""
+
+
 def refit(
     problem: FitProblem,
     spec: ModelSpec,
@@ -238,7 +254,7 @@ def refit(
     full = [{**_defaults(ev), **s} for s in seeds]
     if n_screen > 0 and len(ev.names):
         best = global_fit(ev, floor, full, seed, n_screen, n_local, jitter=0.3)
-        local = local_fit(ev, floor, [ev.z_of(s) for s in full])
+        local = local_fit(ev, floor, [ev.z_of(s) for s in full[:LOCAL_SEEDS]])
         return best if best.m2ll <= local.m2ll else local
     return local_fit(ev, floor, [ev.z_of(s) for s in full])
 
@@ -549,8 +565,9 @@ def _refit_round(
     rnd: int,
 ) -> tuple[dict[str, Fit], list[Score]]:
     """Every candidate refitted by continuation from the current optimum (nested: never
-    worse than it), then the leading ones by a multi-start search seeded with their optimum
-    (kept when better)."""
+    worse than it), then the leading ones by a multi-start search seeded with their optimum,
+    and those that change the switching (:attr:`Effect.search_from_data`) by one seeded with
+    the data's starts too (each kept when better)."""
 
     def job(eid: str, i: int, n_screen: int, seeds: list) -> tuple:
         return (
@@ -574,12 +591,26 @@ def _refit_round(
     sig0 = dict.fromkeys(fits, 0.0)
     scores = _scores(fits, current, floor, list(SIGNALS), sig0)
     lead = sorted(scores, key=lambda x: -x.delta_bic)[: settings.n_global]
+    # effects that change the switching: also searched from the data's starts
+    readings = burst_readings(problem)
+    from_data: dict[str, list[dict[str, float]]] = {}
+    for sc in scores:
+        e = LIBRARY[sc.effect]
+        start = e.data_start(readings) if e.data_start is not None else {}
+        if e.search_from_data and start is not None:
+            from_data[sc.effect] = [{**s, **start} for s in data_starts(problem)]
+    led = {sc.effect for sc in lead}
+    lead += [sc for sc in scores if sc.effect in from_data and sc.effect not in led]
     gjobs = [
         job(
             sc.effect,
             500 + i,
             settings.candidate_screen,
-            [fits[sc.effect].values, *_seeds(specs[sc.effect], current.values, base_values)],
+            [
+                fits[sc.effect].values,
+                *_seeds(specs[sc.effect], current.values, base_values),
+                *from_data.get(sc.effect, []),
+            ],
         )
         for i, sc in enumerate(lead)
         if settings.candidate_screen > 0

@@ -13,8 +13,22 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 Comoving = Callable[[Mapping[str, float], float, Mapping[str, float]], dict[str, float]]
 """(values, change of an effect's magnitude, context) → values moved with it."""
+
+
+@dataclass(frozen=True)
+class BurstReadings:
+    """What the data's bursts say about the switching (the seed's manual procedure, §5):
+    per burst, the measured length [m] and the pressure peak before its onset [Pa abs]; per
+    ended burst, the length and the pressure valley during it [Pa abs]."""
+
+    L_onset_m: np.ndarray
+    P_peak_Pa: np.ndarray
+    L_end_m: np.ndarray
+    P_valley_Pa: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -75,6 +89,14 @@ class Effect:
     ``L_mid_m``, the data's middle length) → the moved values. The direction the current
     model absorbs the effect along (a pressure offset moves Psource and the thresholds with
     it); the refit grows the effect along it (:mod:`etid.diagnose.nested`)."""
+    search_from_data: bool = False
+    """Refit also by a multi-start search from the baseline's data starts with the effect on
+    (and ``data_start``'s values): for effects that change when and how often the tip
+    switches, whose basin the continuation from the current optimum does not reach (e.g.
+    thresholds that converge with length when the baseline's have merged)."""
+    data_start: Callable[[BurstReadings], dict[str, float] | None] | None = None
+    """Values of its parameters (and of those it moves) read off the data's bursts for that
+    search; None when the data do not show them (then no search)."""
     magnitude: str | None = None
     """The parameter that grows the effect from off (scanned and continued; default the
     first freed parameter; None with no parameter: an option switch)."""

@@ -10,5 +10,6 @@ EFFECT = Effect(
     "through slack (little mass) and jumps",
     signals=("length",),
     options=(("reel_frozen_when_stuck", False),),
+    search_from_data=True,
     source="seed eqs. 9, 13 vs the reference code",
 )

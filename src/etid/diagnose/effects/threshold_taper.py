@@ -3,7 +3,8 @@ P₁ + taper·L)."""
 
 from collections.abc import Mapping
 
-from etid.diagnose.effects.base import Effect, Free
+from etid.data.bursts import threshold_lines
+from etid.diagnose.effects.base import BurstReadings, Effect, Free
 
 
 def _comoving(values: Mapping[str, float], d: float, ctx: Mapping[str, float]) -> dict:
@@ -17,6 +18,16 @@ def _comoving(values: Mapping[str, float], d: float, ctx: Mapping[str, float]) -
     return out
 
 
+def _data_start(b: BurstReadings) -> dict[str, float] | None:
+    """Eq. 19 read off the bursts: the lines P₂ − taper·L through the peaks before the onsets
+    and P₁ + taper·L through the valleys during the bursts (:func:`threshold_lines`); None
+    with fewer than two of either."""
+    if len(b.L_onset_m) < 2 or len(b.L_end_m) < 2:
+        return None
+    P_ba0, P_st0, taper = threshold_lines(b.L_onset_m, b.P_peak_Pa, b.L_end_m, b.P_valley_Pa)
+    return {"PBA_static": P_ba0, "PHalt_dyn": P_st0, "threshold_taper": max(0.0, taper)}
+
+
 EFFECT = Effect(
     id="threshold_taper",
     title="threshold taper",
@@ -25,5 +36,7 @@ EFFECT = Effect(
     signals=("pressure", "length"),
     frees=(Free("threshold_taper", (0.0, 30000.0), (1000.0, 5000.0), (3000.0, 9000.0)),),
     comoving=_comoving,
+    search_from_data=True,
+    data_start=_data_start,
     source="seed eq. 19 with Table 1's taper (off = 0)",
 )
