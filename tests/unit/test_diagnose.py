@@ -188,3 +188,16 @@ def test_diagnosis_names_a_withheld_threshold_taper(tmp_path: Path, capsys, monk
     assert abs(taper - true_taper) < 0.1 * true_taper
     lo, hi = sel["interval"]["threshold_taper"]
     assert lo <= true_taper <= hi
+
+
+def test_a_run_that_blew_up_is_infinitely_bad_and_quiet() -> None:
+    """A simulation whose readings overflow costs +inf (then 1e30 in a batch), with no
+    RuntimeWarning on the user's terminal."""
+    import warnings
+
+    from etid.diagnose.likelihood import mean_squares
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ms = mean_squares({"flow": np.array([1e300, 1.0]), "length": np.zeros(2)}, np.ones(2, bool))
+    assert ms["flow"] == np.inf and ms["length"] == 0.0

@@ -192,8 +192,9 @@ class Evaluator:
                 v = np.mean(self.y["length"][w] - read["length"][w])
             else:
                 f = read["flow"][w]
-                ff = float(np.dot(f, f))
-                v = float(np.dot(f, self.y["flow"][w]) / ff) if ff > 0 else 1.0
+                with np.errstate(over="ignore", invalid="ignore"):  # a run that blew up
+                    ff = float(np.dot(f, f))
+                    v = float(np.dot(f, self.y["flow"][w]) / ff) if ff > 0 else 1.0
             out[k] = float(np.clip(v, lo, hi)) if np.isfinite(v) else float(nu[k])
         return out
 

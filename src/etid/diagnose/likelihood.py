@@ -22,7 +22,9 @@ MIN_EFFECTIVE = 2.0
 
 
 def mean_squares(resid: Mapping[str, np.ndarray], mask: np.ndarray) -> dict[str, float]:
-    return {s: float(np.mean(r[mask] ** 2)) for s, r in resid.items()}
+    """Each signal's mean squared residual on ``mask`` (inf for a run that blew up)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return {s: float(np.mean(r[mask] ** 2)) for s, r in resid.items()}
 
 
 def minus_two_log_l(

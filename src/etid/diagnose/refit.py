@@ -20,6 +20,8 @@ FD_STEP_Z = 0.01
 switching-time quantisation to dt)."""
 SIGMA_ROUNDS = 2
 LSQ_MAX_NFEV = 20
+BLOWN_UP = 1e6
+"""Residual [noise SDs] that stands for a non-finite or larger one in least squares."""
 FTOL = 1e-8
 """Relative change of the cost at which least squares stops (SciPy's default)."""
 
@@ -171,7 +173,8 @@ def lsq(
     def fun(z: np.ndarray) -> np.ndarray:
         count[0] += 1
         v = residual_vector(ev, ev.predict(z[None, :]), sig, 0)
-        return np.where(np.isfinite(v), v, 1e6)
+        # a run that blew up: a large finite residual (squares that overflow stall the step)
+        return np.clip(np.where(np.isfinite(v), v, BLOWN_UP), -BLOWN_UP, BLOWN_UP)
 
     def jac(z: np.ndarray) -> np.ndarray:
         k = len(z)
