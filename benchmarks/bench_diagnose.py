@@ -39,6 +39,11 @@ def main() -> None:
         "--only", help="comma-separated case names (e.g. leak_0,control_1): a subset, same seeds"
     )
     ap.add_argument("--out", default="diagnose.md", help="results file name in benchmarks/results/")
+    ap.add_argument(
+        "--rescore",
+        action="store_true",
+        help="saved cases (--folder) get the current verdict rule's verdict, without refitting",
+    )
     args = ap.parse_args()
 
     from etid import __version__
@@ -53,7 +58,13 @@ def main() -> None:
     t0 = time.perf_counter()
     only = args.only.split(",") if args.only else None
     out = run_benchmark(
-        folder, args.seed, settings, controls=args.controls, progress=print, only=only
+        folder,
+        args.seed,
+        settings,
+        controls=args.controls,
+        progress=print,
+        only=only,
+        rescore=args.rescore,
     )
     wall = time.perf_counter() - t0
     text = results_markdown(out, args, wall, __version__)
@@ -78,6 +89,7 @@ def results_markdown(out: dict, args, wall: float, version: str) -> str:
         + (" --fast" if args.fast else "")
         + (f" --rounds {args.rounds}" if args.rounds else "")
         + (f" --only {args.only}" if args.only else "")
+        + (" --rescore" if args.rescore else "")
         + f"`: etid {version}, {platform.processor() or platform.machine()}, "
         f"{os.cpu_count()} cores, total wall {wall / 60:.0f} min.",
         "",

@@ -201,3 +201,30 @@ def test_a_run_that_blew_up_is_infinitely_bad_and_quiet() -> None:
         warnings.simplefilter("error")
         ms = mean_squares({"flow": np.array([1e300, 1.0]), "length": np.zeros(2)}, np.ones(2, bool))
     assert ms["flow"] == np.inf and ms["length"] == 0.0
+
+
+@pytest.mark.parametrize(
+    ("shrink_pressure", "verdict"), [(0.91, "unexplained"), (0.6, "flow_gain")]
+)
+def test_an_effect_explains_the_gap_only_in_its_most_structured_signal(
+    shrink_pressure: float, verdict: str
+) -> None:
+    """A flow gain that removes 99 % of a flow residual three times the noise does not explain
+    a pressure residual thirty times it (the pressure-sensor non-linearity of the benchmark);
+    one that also removes ≥ half of the pressure's squared residual does."""
+    from types import SimpleNamespace
+
+    from etid.diagnose.benchmark import rescored_verdict
+
+    structure = {
+        "pressure": {"structured": True, "ratio": 4.1, "noise_ratio": 34.0},
+        "flow": {"structured": True, "ratio": 3.2, "noise_ratio": 3.1},
+        "length": {"structured": False, "ratio": 1.1, "noise_ratio": 1.5},
+    }
+    shrink = {"pressure": shrink_pressure, "flow": 0.1, "length": 0.5}
+    res = SimpleNamespace(
+        verdict="flow_gain",
+        selected=[{"effect": "flow_gain", "shrink": shrink}],
+        structure={"baseline": structure},
+    )
+    assert rescored_verdict(res) == verdict

@@ -27,6 +27,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -36,9 +37,12 @@ import tomli_w
 from etid._io import atomic_write_text
 from etid.data import read_recording
 from etid.diagnose.effects import LIBRARY, Effect
+from etid.diagnose.residuals import most_structured
 from etid.diagnose.result import DiagnoseResult
 from etid.diagnose.run import Settings, diagnose
+from etid.diagnose.selection import EXPLAINS
 from etid.diagnose.spec import baseline_options
+from etid.diagnose.structure import excess_of
 from etid.model.options import ModelOptions
 from etid.model.registry import REGISTRY
 from etid.parameter_sets import parameter_set
@@ -253,6 +257,26 @@ def outcome(record: dict[str, Any], res: DiagnoseResult) -> dict[str, Any]:
     }
 
 
+def rescored_verdict(res: DiagnoseResult) -> str:
+    """The verdict of a saved diagnosis under the current rule
+    (:data:`etid.diagnose.selection.EXPLAINS` of the most structured signal's squared
+    residual), from what it saved — the first selected effect's shrink and the baseline's
+    structure — without refitting."""
+    if not res.selected:
+        return res.verdict
+    st = {
+        s: SimpleNamespace(
+            structured=d["structured"], excess=excess_of(d["ratio"], d["noise_ratio"])
+        )
+        for s, d in res.structure["baseline"].items()
+    }
+    shrink = res.selected[0]["shrink"]
+    top = most_structured(st)
+    signals = [top] if top is not None else list(shrink)
+    share = max(1.0 - shrink[s] ** 2 for s in signals)
+    return res.selected[0]["effect"] if share >= EXPLAINS else "unexplained"
+
+
 def summarise(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Confusion matrix, accuracies, false alarms, magnitude errors and shrink."""
     df = pd.DataFrame(records)
@@ -289,9 +313,11 @@ def run_benchmark(
     outside: int = 1,
     progress: Callable[[str], None] | None = None,
     only: Sequence[str] | None = None,
+    rescore: bool = False,
 ) -> dict[str, Any]:
     """Every case (resumable: a case whose result file exists is read back); ``only``: just
-    the cases of these names (their seeds as in the full benchmark)."""
+    the cases of these names (their seeds as in the full benchmark); ``rescore``: saved
+    cases get the current rule's verdict (:func:`rescored_verdict`)."""
     settings = settings or Settings(t_end_s=DURATION_S, transfer=False)
     folder.mkdir(parents=True, exist_ok=True)
     records = []
@@ -301,10 +327,15 @@ def run_benchmark(
         path = folder / f"{c.name}.diagnose.json"
         if path.is_file():
             try:
-                records.append(DiagnoseResult.load(path).benchmark)
-                continue
+                saved = DiagnoseResult.load(path)
             except Exception:
-                pass
+                saved = None
+            if saved is not None:
+                if rescore:
+                    saved.verdict = rescored_verdict(saved)
+                    saved.benchmark.update(outcome(saved.benchmark, saved))
+                records.append(saved.benchmark)
+                continue
         rec, _ = run_case(c, folder, settings)
         records.append(rec)
         if progress:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -93,6 +94,11 @@ class Decomposition:
     @property
     def structured(self) -> bool:
         return any(s.structured for s in self.structure.values())
+
+    @property
+    def most_structured(self) -> str | None:
+        """The structured signal furthest from noise (:func:`most_structured`)."""
+        return most_structured(self.structure)
 
 
 def decompose(
@@ -207,15 +213,21 @@ def _largest_phase(sub: pd.DataFrame, s: str) -> tuple[str, float, pd.DataFrame]
     return best, best_share, part
 
 
+def most_structured(struct: Mapping[str, Any]) -> str | None:
+    """The structured signal furthest from noise (largest :attr:`Structure.excess`); None when
+    every signal is at the noise. Where the gap lies, and what an effect must explain."""
+    flagged = {s: st for s, st in struct.items() if st.structured}
+    return max(flagged, key=lambda k: flagged[k].excess) if flagged else None
+
+
 def locate(
     sub: pd.DataFrame, struct: Mapping[str, Structure], words: Mapping[str, str]
 ) -> Located | None:
     """The largest structured part: the most structured signal (block test), then its phase
     with the largest excess share of squared residual; None when no signal is structured."""
-    flagged = {s: st for s, st in struct.items() if st.structured}
-    if not flagged:
+    s = most_structured(struct)
+    if s is None:
         return None
-    s = max(flagged, key=lambda k: flagged[k].excess)
     phase, share, part = _largest_phase(sub, s)
     w = words[s]
     if " throughout" in w:

@@ -450,7 +450,7 @@ def diagnose(
                 break
             specs = {e.id: spec.with_effect(e, base_values) for e in cands}
             dec = base_dec if rnd == 0 else _decompose(problem, current, mask)
-            structured = [s for s in SIGNALS if dec.structure[s].structured] or list(SIGNALS)
+            structured = [dec.most_structured] if dec.structured else list(SIGNALS)
             sig = signatures(
                 current,
                 {e.id: (specs[e.id], probe_values(e, specs[e.id], current.values)) for e in cands},
@@ -487,7 +487,7 @@ def diagnose(
                     base_fit = improved
                     base_dec = _decompose(problem, base_fit, mask)
                 dec = _decompose(problem, current, mask)
-                structured = [s for s in SIGNALS if dec.structure[s].structured] or list(SIGNALS)
+                structured = [dec.most_structured] if dec.structured else list(SIGNALS)
                 sig = signatures(
                     current,
                     {

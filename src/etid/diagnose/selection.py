@@ -18,7 +18,9 @@ A candidate is significant when its p-value is below ``ALPHA`` divided by the nu
 candidates (Bonferroni), ΔBIC > 0 and the held-out segment does not get worse. The best
 significant candidate (by ΔBIC) is selected and the search repeats from it, until nothing
 significant is left. An effect *explains* the gap when it removes at least ``EXPLAINS`` of the
-squared residual of a structured signal.
+squared residual of the most structured signal (the one furthest from noise, where the gap is
+located: a 2 % flow gain that cleans up a flow residual three times the noise does not explain
+a pressure residual thirty times it).
 """
 
 from __future__ import annotations
@@ -38,7 +40,8 @@ from etid.diagnose.spec import ModelSpec
 ALPHA = 0.01
 """Family-wise false-alarm rate of one selection round (divided over the candidates)."""
 EXPLAINS = 0.5
-"""Share of a structured signal's squared residual an effect must remove to explain it."""
+"""Share of the most structured signal's squared residual an effect must remove to explain
+the gap."""
 TIE_BIC = 2.0
 """ΔBIC differences below this are broken by the signature match."""
 
@@ -109,7 +112,8 @@ def likelihood_ratio(
 
 
 def explained_share(before: Fit, after: Fit, mask: np.ndarray, structured: Sequence[str]) -> float:
-    """The largest share of squared residual ``after`` removes from a structured signal."""
+    """The largest share of squared residual ``after`` removes from the signals
+    ``structured`` (the most structured one; every signal when none is)."""
     m0 = mean_squares(before.residuals, mask)
     m1 = mean_squares(after.residuals, mask)
     shares = [(m0[s] - m1[s]) / m0[s] for s in structured if m0[s] > 0]

@@ -60,9 +60,15 @@ class Structure:
     def excess(self) -> float:
         """How far from noise: ln of the block ratio, or of the RMS over the point-to-point
         noise beyond :data:`MAX_NOISE_RATIO`, whichever is larger (0 for noise)."""
-        block = float(np.log(self.ratio)) if self.ratio > 0 else 0.0
-        level = float(np.log(self.noise_ratio / MAX_NOISE_RATIO)) if self.noise_ratio > 0 else 0.0
-        return max(0.0, block, level)
+        return excess_of(self.ratio, self.noise_ratio)
+
+
+def excess_of(ratio: float, noise_ratio: float) -> float:
+    """How far from noise a residual is (:attr:`Structure.excess`) from its block ratio and
+    its RMS over the point-to-point noise."""
+    block = float(np.log(ratio)) if ratio > 0 else 0.0
+    level = float(np.log(noise_ratio / MAX_NOISE_RATIO)) if noise_ratio > 0 else 0.0
+    return max(0.0, block, level)
 
 
 def block_length(t: np.ndarray) -> int:
