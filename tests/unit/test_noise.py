@@ -65,3 +65,14 @@ def test_verdict_reached_only_when_two_runs_agree():
     assert "pressure 1.5×" in text
     assert optimum.verdict_text(alone, ratios).startswith("optimum NOT confirmed: 1 of 3")
     assert "every signal within" in optimum.verdict_text(agree, {"pressure": 1.5})
+    assert "last search" not in optimum.verdict_text(alone, ratios)
+
+
+def test_verdict_says_when_the_last_search_beat_every_run():
+    """The final search's point is better than every run: not confirmed, and says why."""
+    res = _result([-20.0, -20.0 + 0.5 * optimum.AGREE_TOL])
+    res.J = -21.0
+    res.n_agree = optimum._n_agree(res.runs, res.J)
+    text = optimum.verdict_text(res, {})
+    assert text.startswith("optimum NOT confirmed: 0 of 2")
+    assert "went 1 lower" in text

@@ -349,6 +349,12 @@ def verdict_text(result: SearchResult, noise_ratio: Mapping[str, float]) -> str:
             f"optimum NOT confirmed: {k} of {n} independent runs end within {AGREE_TOL:g} of "
             "the best J"
         )
+        gap = min((r.J for r in result.runs), default=result.J) - result.J
+        if gap > AGREE_TOL:
+            head += (
+                f" (the last search from the best run went {gap:.2g} lower, into a basin no "
+                "run reached on its own)"
+            )
     if not noise_ratio:
         return head
     ratios = ", ".join(f"{s} {r:.2g}×" for s, r in noise_ratio.items())
