@@ -75,7 +75,8 @@ class Settings:
     candidate_local: int = 3
     max_rounds: int = 3
     n_global: int = 2
-    """Leading candidates of each round refitted globally (differential evolution)."""
+    """Leading candidates of each round refitted globally (the multi-start search of
+    :func:`etid.diagnose.refit.global_fit`), besides those searched from the data."""
     progress_bar: bool = False
     """A bar of the candidate refits on stderr."""
     transfer: bool = True
