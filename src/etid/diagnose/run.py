@@ -179,7 +179,7 @@ def data_starts(problem: FitProblem) -> list[dict[str, float]]:
 
 def burst_readings(problem: FitProblem) -> BurstReadings:
     """The pressure peak before each burst's onset and the valley during each ended burst
-    [Pa abs], with the measured length there [m] (the seed's manual procedure, §5)."""
+    [Pa gauge], with the measured length there [m] (the seed's manual procedure, §5)."""
     P_atm = problem.base["Patm"]
     data = problem.trial.window(problem.options.t_end_s).data
     b = find_bursts(data)
@@ -191,11 +191,13 @@ def burst_readings(problem: FitProblem) -> BurstReadings:
         during = (t >= on) & (t <= end + 0.1)
         if before.any():
             L_on.append(float(np.interp(on, t, L)))
-            peaks.append(P_atm + float(P[before].max()))
+            peaks.append(float(P[before].max()))
         if during.any() and end < t[-1]:
             L_end.append(float(np.interp(end, t, L)))
-            valleys.append(P_atm + float(P[during].min()))
-    return BurstReadings(np.array(L_on), np.array(peaks), np.array(L_end), np.array(valleys))
+            valleys.append(float(P[during].min()))
+    return BurstReadings(
+        np.array(L_on), np.array(peaks), np.array(L_end), np.array(valleys), float(P_atm)
+    )
 
 
 def burst_thresholds(problem: FitProblem) -> dict[str, float]:
@@ -205,8 +207,9 @@ def burst_thresholds(problem: FitProblem) -> dict[str, float]:
     P_atm = problem.base["Patm"]
     b = burst_readings(problem)
     th = threshold_estimates(problem.trial.window(problem.options.t_end_s).data, P_atm)
-    pba = float(np.mean(b.P_peak_Pa)) if len(b.P_peak_Pa) else th.get("PBA_static", P_atm + 11e3)
-    phalt = float(np.mean(b.P_valley_Pa)) if len(b.P_valley_Pa) else th.get("PHalt_dyn", pba - 4e3)
+    peaks, valleys = list(b.P_peak_gauge_Pa), list(b.P_valley_gauge_Pa)
+    pba = P_atm + float(np.mean(peaks)) if peaks else th.get("PBA_static", P_atm + 11_000.0)
+    phalt = P_atm + float(np.mean(valleys)) if valleys else th.get("PHalt_dyn", pba - 4000.0)
     return {"PBA_static": pba, "PHalt_dyn": min(phalt, pba - 500.0)}
 
 
@@ -458,6 +461,7 @@ def diagnose(
                 floor,
             )
             t0 = time.perf_counter()
+            earlier: dict[str, Fit] = {}
             for attempt in range(2):
                 fits, lead = _refit_round(
                     trial,
@@ -475,6 +479,12 @@ def diagnose(
                     progress,
                     rnd,
                 )
+                # a candidate's refit from before the current model improved stands when it
+                # is better: it fits the same extended model (from another basin)
+                for eid, f in earlier.items():
+                    if f.m2ll < fits[eid].m2ll:
+                        fits[eid] = f
+                earlier = dict(fits)
                 # a refit that found a better optimum of the current model itself (its effect
                 # off) improves the current model; the round is redone from it once
                 improved = _improve_current(problem, spec, mask, floor, current, fits, lead)

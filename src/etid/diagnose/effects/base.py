@@ -22,13 +22,15 @@ Comoving = Callable[[Mapping[str, float], float, Mapping[str, float]], dict[str,
 @dataclass(frozen=True)
 class BurstReadings:
     """What the data's bursts say about the switching (the seed's manual procedure, §5):
-    per burst, the measured length [m] and the pressure peak before its onset [Pa abs]; per
-    ended burst, the length and the pressure valley during it [Pa abs]."""
+    per burst, the measured length [m] and the pressure peak before its onset [Pa gauge]; per
+    ended burst, the length and the pressure valley during it [Pa gauge]; the model's
+    atmospheric pressure [Pa]."""
 
     L_onset_m: np.ndarray
-    P_peak_Pa: np.ndarray
+    P_peak_gauge_Pa: np.ndarray
     L_end_m: np.ndarray
-    P_valley_Pa: np.ndarray
+    P_valley_gauge_Pa: np.ndarray
+    P_atm_Pa: float
 
 
 @dataclass(frozen=True)

@@ -24,8 +24,14 @@ def _data_start(b: BurstReadings) -> dict[str, float] | None:
     with fewer than two of either."""
     if len(b.L_onset_m) < 2 or len(b.L_end_m) < 2:
         return None
-    P_ba0, P_st0, taper = threshold_lines(b.L_onset_m, b.P_peak_Pa, b.L_end_m, b.P_valley_Pa)
-    return {"PBA_static": P_ba0, "PHalt_dyn": P_st0, "threshold_taper": max(0.0, taper)}
+    P_ba0, P_st0, taper = threshold_lines(
+        b.L_onset_m, b.P_peak_gauge_Pa, b.L_end_m, b.P_valley_gauge_Pa
+    )
+    return {
+        "PBA_static": b.P_atm_Pa + P_ba0,
+        "PHalt_dyn": b.P_atm_Pa + P_st0,
+        "threshold_taper": max(0.0, taper),
+    }
 
 
 EFFECT = Effect(
