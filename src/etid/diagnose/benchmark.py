@@ -37,10 +37,9 @@ import tomli_w
 from etid._io import atomic_write_text
 from etid.data import read_recording
 from etid.diagnose.effects import LIBRARY, Effect
-from etid.diagnose.residuals import most_structured
 from etid.diagnose.result import DiagnoseResult
 from etid.diagnose.run import Settings, diagnose
-from etid.diagnose.selection import EXPLAINS
+from etid.diagnose.selection import EXPLAINS, explaining_signals
 from etid.diagnose.spec import baseline_options
 from etid.diagnose.structure import excess_of
 from etid.model.options import ModelOptions
@@ -271,9 +270,7 @@ def rescored_verdict(res: DiagnoseResult) -> str:
         for s, d in res.structure["baseline"].items()
     }
     shrink = res.selected[0]["shrink"]
-    top = most_structured(st)
-    signals = [top] if top is not None else list(shrink)
-    share = max(1.0 - shrink[s] ** 2 for s in signals)
+    share = max(1.0 - shrink[s] ** 2 for s in explaining_signals(st))
     return res.selected[0]["effect"] if share >= EXPLAINS else "unexplained"
 
 

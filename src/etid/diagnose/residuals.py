@@ -95,11 +95,6 @@ class Decomposition:
     def structured(self) -> bool:
         return any(s.structured for s in self.structure.values())
 
-    @property
-    def most_structured(self) -> str | None:
-        """The structured signal furthest from noise (:func:`most_structured`)."""
-        return most_structured(self.structure)
-
 
 def decompose(
     data: pd.DataFrame,

@@ -43,6 +43,7 @@ from etid.diagnose.selection import (
     EXPLAINS,
     Score,
     applicable,
+    explaining_signals,
     mark_significant,
     probe_values,
     rank,
@@ -454,7 +455,7 @@ def diagnose(
                 break
             specs = {e.id: spec.with_effect(e, base_values) for e in cands}
             dec = base_dec if rnd == 0 else _decompose(problem, current, mask)
-            structured = [dec.most_structured] if dec.structured else list(SIGNALS)
+            structured = explaining_signals(dec.structure)
             sig = signatures(
                 current,
                 {e.id: (specs[e.id], probe_values(e, specs[e.id], current.values)) for e in cands},
@@ -498,7 +499,7 @@ def diagnose(
                     base_fit = improved
                     base_dec = _decompose(problem, base_fit, mask)
                 dec = _decompose(problem, current, mask)
-                structured = [dec.most_structured] if dec.structured else list(SIGNALS)
+                structured = explaining_signals(dec.structure)
                 sig = signatures(
                     current,
                     {
@@ -603,13 +604,15 @@ def _refit_round(
     scores = _scores(fits, current, floor, list(SIGNALS), sig0)
     lead = sorted(scores, key=lambda x: -x.delta_bic)[: settings.n_global]
     # effects that change the switching: also searched from the data's starts
-    readings = burst_readings(problem)
+    readings, base_starts = burst_readings(problem), data_starts(problem)
     from_data: dict[str, list[dict[str, float]]] = {}
     for sc in scores:
         e = LIBRARY[sc.effect]
+        if not e.search_from_data:
+            continue
         start = e.data_start(readings) if e.data_start is not None else {}
-        if e.search_from_data and start is not None:
-            from_data[sc.effect] = [{**s, **start} for s in data_starts(problem)]
+        if start is not None:
+            from_data[sc.effect] = [{**s, **start} for s in base_starts]
     led = {sc.effect for sc in lead}
     lead += [sc for sc in scores if sc.effect in from_data and sc.effect not in led]
     gjobs = [

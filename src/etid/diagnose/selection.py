@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy import stats
@@ -35,6 +36,7 @@ from etid.diagnose.effects import LIBRARY, Effect
 from etid.diagnose.evaluate import SIGNALS, Evaluator
 from etid.diagnose.likelihood import effective_sizes, mean_squares
 from etid.diagnose.refit import Fit, jacobian
+from etid.diagnose.residuals import most_structured
 from etid.diagnose.spec import ModelSpec
 
 ALPHA = 0.01
@@ -109,6 +111,14 @@ def likelihood_ratio(
     l1 = _log_ms(mean_squares(r1, mask), floor)
     lam = float(sum(n_eff[s] * (l0[s] - l1[s]) for s in SIGNALS))
     return lam, float(sum(n_eff.values()))
+
+
+def explaining_signals(structure: Mapping[str, Any]) -> list[str]:
+    """The signals an effect must explain: the most structured one
+    (:func:`etid.diagnose.residuals.most_structured`), every signal when none is structured.
+    ``structure``: per signal, anything with ``structured`` and ``excess``."""
+    top = most_structured(structure)
+    return [top] if top is not None else list(SIGNALS)
 
 
 def explained_share(before: Fit, after: Fit, mask: np.ndarray, structured: Sequence[str]) -> float:
