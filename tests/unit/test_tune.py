@@ -34,7 +34,7 @@ from etid.tune._etid import (
     parameter_set,
     read_intervals,
 )
-from etid.tune.app import TuneApp
+from etid.tune.app import TuneApp, websocket_without_delay
 from etid.tune.fitjob import FINISHED, RUNNING, STOPPED
 from etid.tune.panels import HIGHLIGHT_COLOR, sim_columns
 from etid.tune.steps import DONE, SKIPPED, STEPS, TODO, Guide
@@ -143,6 +143,28 @@ def test_a_slider_move_resimulates_and_replaces_the_panels_data(app) -> None:
         app.run.rmse["pressure_kPa"], rel=5e-3
     )
     assert app.last_update_ms > 0
+
+
+def test_the_websocket_is_set_to_no_delay_before_it_opens() -> None:
+    """Nagle's algorithm held Bokeh's multi-frame messages ~20 ms (benchmarks/bench_tune.py):
+    the server's WebSocket handler sets TCP_NODELAY first thing in ``open``, once."""
+    calls: list[str] = []
+
+    class Handler:
+        def open(self, *args, **kwargs):
+            calls.append("open")
+            return "opened"
+
+        def set_nodelay(self, value: bool) -> None:
+            calls.append(f"nodelay {value}")
+
+    assert websocket_without_delay(Handler) is Handler
+    websocket_without_delay(Handler)  # idempotent: one wrapper
+    assert Handler().open() == "opened"
+    assert calls == ["nodelay True", "open"]
+    from panel.io import server as panel_server
+
+    assert websocket_without_delay() is panel_server.WSHandler
 
 
 def test_a_log_slider_moves_its_value_by_decades(app) -> None:

@@ -583,6 +583,33 @@ def _fit_log(job: FitJob, what: str) -> str:
     )
 
 
+def websocket_without_delay(handler: type | None = None) -> type:
+    """Send the page's small WebSocket messages at once (``TCP_NODELAY``); returns the
+    handler class (default: Panel's ``WSHandler``), whose ``open`` it wraps once.
+
+    Bokeh sends a change as several small WebSocket frames (header, metadata, content, and a
+    pair per binary buffer). With Nagle's algorithm on, the socket holds later frames until
+    the browser acknowledges the first, and the browser delays its acknowledgement: Tornado's
+    documentation names this interaction and its fix, ``set_nodelay(True)`` once the
+    connection is open. Panel's handler does not call it; with it, the median round trip of
+    a slider move fell from 81 to 61 ms (benchmarks/bench_tune.py, same page)."""
+    if handler is None:
+        from panel.io import server as panel_server
+
+        handler = panel_server.WSHandler
+    if getattr(handler, "_etid_nodelay", False):
+        return handler
+    opened = handler.open
+
+    def open_without_delay(self: Any, *args: Any, **kwargs: Any) -> Any:
+        self.set_nodelay(True)
+        return opened(self, *args, **kwargs)
+
+    handler.open = open_without_delay
+    handler._etid_nodelay = True
+    return handler
+
+
 def serve(
     backend: Backend,
     *,
@@ -595,6 +622,7 @@ def serve(
     With ``threaded=True`` returns the server thread (``.stop()`` ends it); otherwise blocks.
     """
     pn.extension()
+    websocket_without_delay()
 
     def page() -> pn.viewable.Viewable:
         app = TuneApp(backend)
@@ -615,4 +643,11 @@ def serve(
     )
 
 
-__all__ = ["ClipOverlays", "LiveSlider", "TuneApp", "guided_steps", "serve"]
+__all__ = [
+    "ClipOverlays",
+    "LiveSlider",
+    "TuneApp",
+    "guided_steps",
+    "serve",
+    "websocket_without_delay",
+]
