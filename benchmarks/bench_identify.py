@@ -4,7 +4,9 @@ deliberately unidentifiable setting, a `--data/--rig --bounds wide` trial, and s
 Run from the repository root: ``python benchmarks/bench_identify.py`` (``--n 20`` trials,
 ``--jobs 2``; ``--skip-data`` without the CLI trial, ``--real tube1_t4`` to time all profiles
 of a recorded trial, ``--quick`` for a smoke run). Prints markdown tables and writes
-``results/identify.txt`` and ``results/identify_coverage.csv``.
+``results/identify.txt`` and ``results/identify_coverage.csv`` (with ``--tag T``:
+``identify_coverageT.csv`` and ``identifyT.txt``; ``--data-dt 2.5e-4`` makes the data with
+the identification's own step).
 
 1. **Coverage**: ``--n`` synthetic trials (:mod:`etid.synthetic`: the exact simulator at
    5·10⁻⁵ s, the lab's CSV format with its own rig file, AR(1) noise of correlation time
@@ -85,11 +87,12 @@ def truth_set(rng: np.random.Generator):
     return base.with_values(name="bench truth", **v)
 
 
-def make_trial(folder: Path, seed: int, duration_s: float):
-    """A synthetic trial (CSV, rig, truth) and the Trial read back from its CSV."""
+def make_trial(folder: Path, seed: int, duration_s: float, dt_sim_s: float | None = None):
+    """A synthetic trial (CSV, rig, truth) and the Trial read back from its CSV; the exact
+    simulator that makes it runs at ``dt_sim_s`` (default: :data:`etid.synthetic.DT_SIM_S`)."""
     from etid.data import read_recording
     from etid.model.options import preset
-    from etid.synthetic import SyntheticSpec, write_trial
+    from etid.synthetic import DT_SIM_S, SyntheticSpec, write_trial
 
     rng = np.random.default_rng(seed)
     ps = truth_set(rng)
@@ -105,6 +108,7 @@ def make_trial(folder: Path, seed: int, duration_s: float):
         duration_s=duration_s,
         seed=seed,
         nuisance=nu,
+        dt_sim_s=DT_SIM_S if dt_sim_s is None else float(dt_sim_s),
     )
     files = write_trial(spec, folder / f"syn_{seed}_{duration_s:g}s")
     return read_recording(files.csv, rig=files.rig), files
@@ -131,7 +135,11 @@ def identify_synthetic(trial, files, options, jobs: int, seed: int, perturb: flo
     wall = time.perf_counter() - t0
     problem.sigma.update(res.sigma)  # the likelihood's (re-estimated) noise levels
     chi2_truth = Likelihood(problem).chi2(truth)
-    truth = {**truth, "_delta_truth": (chi2_truth - res.chi2_ref) / res.noise["tau_pooled"]}
+    truth = {
+        **truth,
+        "_delta_truth": (chi2_truth - res.chi2_ref) / res.noise["tau_pooled"],
+        "_delta_chi2_truth": chi2_truth - res.chi2_ref,
+    }
     return res, truth, wall
 
 
@@ -159,6 +167,8 @@ def coverage_rows(res, truth, setting: str) -> list[dict]:
                 "tau": res.noise["tau_pooled"],
                 "restarts": res.restarts,
                 "delta_truth": truth.get("_delta_truth", float("nan")),
+                "delta_chi2_truth": truth.get("_delta_chi2_truth", float("nan")),
+                "simultaneous": res.thresholds["simultaneous"],
             }
         )
     return rows
@@ -235,6 +245,12 @@ def main() -> None:
         help="start: the truth perturbed by this fraction of each bound range",
     )
     ap.add_argument("--dt", type=float, help="exact simulator step of the identification, s")
+    ap.add_argument(
+        "--data-dt",
+        type=float,
+        help="exact simulator step that makes the synthetic data, s (default 5e-5; the fits' "
+        "2.5e-4 makes the data with the identification's own model)",
+    )
     ap.add_argument("--tag", default="", help="rows go to results/identify_coverage<tag>.csv")
     ap.add_argument(
         "--report",
@@ -261,6 +277,8 @@ def main() -> None:
     )
     args.n = len(seeds)
     setting = "6 s" if not args.dt else f"6 s, dt {args.dt:g} s"
+    if args.data_dt:
+        setting += f", data dt {args.data_dt:g} s"
     if args.perturb != PERTURB_FRACTION:
         setting += f", start {args.perturb:.2%}"
     rows: list[dict] = []
@@ -287,7 +305,7 @@ def main() -> None:
             (RESULTS / f"identify_data{args.tag}.json").write_text(json.dumps(data, indent=1))
         for i in range(0 if args.report else args.n):
             seed = seeds[i]
-            trial, files = make_trial(folder, seed, 6.0)
+            trial, files = make_trial(folder, seed, 6.0, args.data_dt)
             res, truth, wall = identify_synthetic(
                 trial, files, options, args.jobs, seed, args.perturb
             )
@@ -377,6 +395,14 @@ def main() -> None:
             f"{gi['covered_naive'].mean():.1%}); per parameter "
             + ", ".join(f"{n} {_frac(gi, n)}" for n in g["parameter"].unique())
         )
+        if "delta_chi2_truth" in g and g["delta_chi2_truth"].notna().any():
+            per = g.groupby("trial")[["delta_chi2_truth", "simultaneous"]].first()
+            line += (
+                f"; the truth inside the corrected simultaneous region (Δχ²(truth) "
+                f"{per['delta_chi2_truth'].min():.1f}–{per['delta_chi2_truth'].max():.1f} against "
+                f"thresholds {per['simultaneous'].min():.0f}–{per['simultaneous'].max():.0f}) on "
+                f"{int((per['delta_chi2_truth'] <= per['simultaneous']).sum())} of {len(per)}"
+            )
         if base is not None:
             same = df[(df["setting"] == base) & df["trial"].isin(set(g["trial"]))]
             si = same[same["verdict"] == "identifiable"]
@@ -442,7 +468,7 @@ def main() -> None:
     print(text)
     if not args.no_save:
         RESULTS.mkdir(exist_ok=True)
-        (RESULTS / "identify.txt").write_text(text)
+        (RESULTS / f"identify{args.tag}.txt").write_text(text)  # a tagged run beside the main one
 
 
 if __name__ == "__main__":
