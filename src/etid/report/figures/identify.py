@@ -382,6 +382,7 @@ def write_sensitivity(res, stem: str | Path) -> list[Path]:
     M = df.to_numpy(float)
     im = ax.imshow(
         M,
+        aspect="auto",  # cells fill the axes (square ones left a third of the figure blank)
         cmap="magma_r",
         vmin=0,
         vmax=max(1.0, float(np.nanmax(M))) if res.method == "sobol" else 1.0,
