@@ -4,6 +4,8 @@ Run from the repository root, in the project's environment::
 
     python benchmarks/bench_tune.py              # writes benchmarks/results/tune.txt
     python benchmarks/bench_tune.py --no-browser --no-save
+    python benchmarks/bench_tune.py --no-nodelay     # the same without TCP_NODELAY (not saved)
+    python benchmarks/probe_tune_timeline.py     # where a move's time goes, in the page
 
 What it measures, on tube1_t4 (the built-in ``demo`` when the lab's data is absent) with the
 author's hand-tuned start, over the fit's 8 s window (the exact simulator: 32 000 steps of
@@ -94,7 +96,9 @@ def server_side(trial: str, moves: int) -> tuple[dict[str, list[float]], str]:
     return out, f"{backend.describe()}; panels' simulation source: {n_rows} rows × 13 columns"
 
 
-def browser_side(trial: str, moves: int) -> tuple[list[float], dict[str, float]] | str:
+def browser_side(
+    trial: str, moves: int, nodelay: bool = True
+) -> tuple[list[float], dict[str, float]] | str:
     """Round trips [ms] in headless Chromium, and the page's main-thread CPU per move [ms]
     (Chrome's ProcessTime, ScriptDuration, RecalcStyleDuration and LayoutDuration: time the
     page's thread spent, which other processes' load does not inflate as it does waits)."""
@@ -103,7 +107,7 @@ def browser_side(trial: str, moves: int) -> tuple[list[float], dict[str, float]]
         return reason
     backend = open_backend(trial=trial)
     port = free_port()
-    server = serve(backend, port=port, show=False, threaded=True)
+    server = serve(backend, port=port, show=False, threaded=True, nodelay=nodelay)
     try:
         times: list[float] = []
         with browser.page(f"http://127.0.0.1:{port}/") as pg:
@@ -138,6 +142,11 @@ def main(argv: list[str] | None = None) -> str:
     ap.add_argument("--moves", type=int, default=100, help="slider moves per parameter")
     ap.add_argument("--no-browser", action="store_true", help="server side only")
     ap.add_argument("--no-save", action="store_true", help="print only")
+    ap.add_argument(
+        "--no-nodelay",
+        action="store_true",
+        help="serve without TCP_NODELAY on the WebSocket (the comparison; implies --no-save)",
+    )
     args = ap.parse_args(argv)
     trial = args.trial
     try:
@@ -156,7 +165,7 @@ def main(argv: list[str] | None = None) -> str:
     if args.no_browser:
         browser_times: list[float] | str = "not run (--no-browser)"
     else:
-        measured = browser_side(trial, args.moves)
+        measured = browser_side(trial, args.moves, nodelay=not args.no_nodelay)
         browser_times = measured if isinstance(measured, str) else measured[0]
         cpu = {} if isinstance(measured, str) else measured[1]
     if isinstance(browser_times, list):
@@ -203,7 +212,7 @@ def main(argv: list[str] | None = None) -> str:
             f"browser: {browser.chromium_path() or 'none'} (headless, software rendering)",
         ),
     ]
-    return publish(lines, RESULTS, save=not args.no_save)
+    return publish(lines, RESULTS, save=not (args.no_save or args.no_nodelay))
 
 
 if __name__ == "__main__":

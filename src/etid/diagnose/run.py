@@ -207,8 +207,12 @@ def burst_thresholds(problem: FitProblem) -> dict[str, float]:
     own threshold estimates otherwise."""
     P_atm = problem.base["Patm"]
     b = burst_readings(problem)
-    th = threshold_estimates(problem.trial.window(problem.options.t_end_s).data, P_atm)
     peaks, valleys = list(b.P_peak_gauge_Pa), list(b.P_valley_gauge_Pa)
+    th = (
+        {}
+        if peaks and valleys
+        else threshold_estimates(problem.trial.window(problem.options.t_end_s).data, P_atm)
+    )
     pba = P_atm + float(np.mean(peaks)) if peaks else th.get("PBA_static", P_atm + 11_000.0)
     phalt = P_atm + float(np.mean(valleys)) if valleys else th.get("PHalt_dyn", pba - 4000.0)
     return {"PBA_static": pba, "PHalt_dyn": min(phalt, pba - 500.0)}
@@ -418,7 +422,9 @@ def diagnose(
 
     progress(f"baseline ({spec0.describe()}): global fit of {len(spec0.decision)} parameters")
     ev0 = Evaluator(problem, spec0, mask)
-    seeds0 = [{**_defaults(ev0), **s} for s in data_starts(problem)]
+    starts = data_starts(problem)  # the data's starts and bursts, for every round's searches
+    readings = burst_readings(problem)
+    seeds0 = [{**_defaults(ev0), **s} for s in starts]
     base_fit = global_fit(
         ev0,
         floor,
@@ -479,6 +485,8 @@ def diagnose(
                     settings.seed + 101 * (rnd + 1) + 13 * attempt,
                     progress,
                     rnd,
+                    readings,
+                    starts,
                 )
                 # a candidate's refit from before the current model improved stands when it
                 # is better: it fits the same extended model (from another basin)
@@ -575,11 +583,14 @@ def _refit_round(
     seed: int,
     progress: Progress,
     rnd: int,
+    readings: BurstReadings,
+    base_starts: list[dict[str, float]],
 ) -> tuple[dict[str, Fit], list[Score]]:
     """Every candidate refitted by continuation from the current optimum (nested: never
     worse than it), then the leading ones by a multi-start search seeded with their optimum,
     and those that change the switching (:attr:`Effect.search_from_data`) by one seeded with
-    the data's starts too (each kept when better)."""
+    the data's starts ``base_starts`` too, their own values read off ``readings`` (each kept
+    when better)."""
 
     def job(eid: str, i: int, n_screen: int, seeds: list) -> tuple:
         return (
@@ -604,7 +615,6 @@ def _refit_round(
     scores = _scores(fits, current, floor, list(SIGNALS), sig0)
     lead = sorted(scores, key=lambda x: -x.delta_bic)[: settings.n_global]
     # effects that change the switching: also searched from the data's starts
-    readings, base_starts = burst_readings(problem), data_starts(problem)
     from_data: dict[str, list[dict[str, float]]] = {}
     for sc in scores:
         e = LIBRARY[sc.effect]

@@ -592,7 +592,8 @@ def websocket_without_delay(handler: type | None = None) -> type:
     the browser acknowledges the first, and the browser delays its acknowledgement: Tornado's
     documentation names this interaction and its fix, ``set_nodelay(True)`` once the
     connection is open. Panel's handler does not call it; with it, the median round trip of
-    a slider move fell from 81 to 61 ms (benchmarks/bench_tune.py, same page)."""
+    a slider move fell from 80 to 64 ms (``benchmarks/bench_tune.py`` with and without
+    ``--no-nodelay``, back to back)."""
     if handler is None:
         from panel.io import server as panel_server
 
@@ -616,13 +617,17 @@ def serve(
     port: int = 5006,
     show: bool = True,
     threaded: bool = False,
+    nodelay: bool = True,
 ) -> Any:
     """Serve the page on 127.0.0.1:port, one :class:`TuneApp` per browser session.
 
     With ``threaded=True`` returns the server thread (``.stop()`` ends it); otherwise blocks.
+    ``nodelay=False`` leaves the WebSocket as Panel opens it (:func:`websocket_without_delay`;
+    for the latency benchmark's comparison, in a process that has not served with it).
     """
     pn.extension()
-    websocket_without_delay()
+    if nodelay:
+        websocket_without_delay()
 
     def page() -> pn.viewable.Viewable:
         app = TuneApp(backend)
