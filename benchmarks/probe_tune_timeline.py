@@ -5,7 +5,8 @@ Run from the repository root: ``python benchmarks/probe_tune_timeline.py`` (``--
 headless Chromium (as :mod:`etid.tune.browser` does for the benchmark) and, for each move of
 Psource's slider, times in the page from setting the slider's value: the WebSocket frames it
 sends and receives (count, first and last), the moment the simulation source changes, and the
-two animation frames after it (the benchmark's end point is the second). Prints medians and
+two animation frames after it (:func:`etid.tune.browser.move_timelines`, the benchmark's own
+timing; its end point is the second frame). Prints medians and
 10th/90th percentiles [ms]; saves nothing.
 """
 
@@ -39,46 +40,15 @@ window.WebSocket.prototype = Native.prototype;
 Object.assign(window.WebSocket, Native);
 """
 
-TIMELINE_JS = """
-async ({cls, values}) => {
-  const doc = Bokeh.documents[0];
-  const slider = [...doc._all_models.values()].find(
-    m => m.css_classes && m.css_classes.includes(cls));
-  const sim = doc.get_model_by_name('tune-sim');
-  const frame = () => new Promise(r => requestAnimationFrame(() => r()));
-  const out = [];
-  for (const v of values) {
-    window._etid_ws.length = 0;
-    let tc = 0;
-    const changed = new Promise(resolve => {
-      const slot = () => { tc = performance.now(); sim.change.disconnect(slot); resolve(); };
-      sim.change.connect(slot);
-    });
-    const t0 = performance.now();
-    slider.value = v;
-    await changed;
-    await frame();
-    const t1 = performance.now();
-    await frame();
-    const t2 = performance.now();
-    const sent = window._etid_ws.filter(x => x[0] === "send");
-    const got = window._etid_ws.filter(x => x[0] === "recv");
-    out.push([sent.length, got.length, got.length ? got[0][1] - t0 : NaN,
-              got.length ? got[got.length - 1][1] - t0 : NaN, tc - t0, t1 - t0, t2 - t0]);
-  }
-  return out;
+COLUMNS = {
+    "sent": "frames sent",
+    "received": "frames received",
+    "first_received": "first frame received",
+    "last_received": "last frame received",
+    "changed": "simulation source changed",
+    "first_frame": "first animation frame",
+    "second_frame": "second animation frame",
 }
-"""
-
-COLUMNS = (
-    "frames sent",
-    "frames received",
-    "first frame received",
-    "last frame received",
-    "simulation source changed",
-    "first animation frame",
-    "second animation frame",
-)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -111,17 +81,16 @@ def main(argv: list[str] | None = None) -> None:
                 timeout=60_000,
             )
             positions = sweep(TuneApp(backend, auto_poll=False), "Psource", args.moves)
-            arg = {"cls": "tune-slider-Psource"}
-            pg.evaluate(TIMELINE_JS, {**arg, "values": positions[-3:]})  # warm-up
-            rows = np.array(pg.evaluate(TIMELINE_JS, {**arg, "values": positions}), float)
+            browser.move_timelines(pg, "Psource", positions[-3:])  # warm-up
+            rows = browser.move_timelines(pg, "Psource", positions)
             chromium.close()
     finally:
         server.stop()
     nodelay = "without" if args.no_nodelay else "with"
     print(f"{args.moves} moves of Psource's slider on {args.trial}, {nodelay} TCP_NODELAY")
     print(f"{'from setting the slider to':28s} {'median':>8s} {'p10':>8s} {'p90':>8s}")
-    for i, name in enumerate(COLUMNS):
-        col = rows[:, i]
+    for key, name in COLUMNS.items():
+        col = np.array([r[key] for r in rows], float)
         unit = "" if name.startswith("frames") else " ms"
         print(
             f"{name:28s} {np.median(col):8.1f} {np.percentile(col, 10):8.1f} "

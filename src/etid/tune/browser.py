@@ -115,39 +115,58 @@ def cpu_seconds() -> float:
     return total if roots else float("nan")
 
 
-ROUND_TRIP_JS = """
+MOVE_TIMELINE_JS = """
 async ({cls, values}) => {
   const doc = Bokeh.documents[0];
   const slider = [...doc._all_models.values()].find(
     m => m.css_classes && m.css_classes.includes(cls));
   const sim = doc.get_model_by_name('tune-sim');
   const frame = () => new Promise(r => requestAnimationFrame(() => r()));
+  const frames = window._etid_ws;  // WebSocket frames, where a probe counts them
   const out = [];
   for (const v of values) {
+    if (frames) { frames.length = 0; }
+    let tc = 0;
     const changed = new Promise(resolve => {
-      const slot = () => { sim.change.disconnect(slot); resolve(); };
+      const slot = () => { tc = performance.now(); sim.change.disconnect(slot); resolve(); };
       sim.change.connect(slot);
     });
     const t0 = performance.now();
     slider.value = v;
     await changed;
     await frame();
+    const t1 = performance.now();
     await frame();
-    out.push(performance.now() - t0);
+    const t2 = performance.now();
+    const got = (frames || []).filter(x => x[0] === "recv");
+    out.push({
+      changed: tc - t0, first_frame: t1 - t0, second_frame: t2 - t0,
+      sent: (frames || []).filter(x => x[0] === "send").length, received: got.length,
+      first_received: got.length ? got[0][1] - t0 : NaN,
+      last_received: got.length ? got[got.length - 1][1] - t0 : NaN,
+    });
   }
   return out;
 }
 """
-"""Times, in the page, from setting a slider's value (what dragging its handle does) to the
-second animation frame after the new simulation arrived (the frame that shows it): browser →
-server → exact simulator → server → browser → paint."""
+"""Times [ms], in the page, from setting a slider's value (what dragging its handle does) to
+the simulation source's change and the two animation frames after it (the second shows the
+redraw: browser → server → exact simulator → server → browser → paint); with WebSocket
+frames counted in ``window._etid_ws`` (``benchmarks/probe_tune_timeline.py``) also their
+count and the first and last received."""
+
+
+def move_timelines(pg: Any, parameter: str, positions: list[float]) -> list[dict[str, float]]:
+    """One :data:`MOVE_TIMELINE_JS` record per move of ``parameter``'s slider."""
+    return list(
+        pg.evaluate(MOVE_TIMELINE_JS, {"cls": f"tune-slider-{parameter}", "values": positions})
+    )
 
 
 def round_trips(pg: Any, parameter: str, positions: list[float]) -> list[float]:
-    """Round-trip times [ms] for moving ``parameter``'s slider through ``positions``."""
-    return list(
-        pg.evaluate(ROUND_TRIP_JS, {"cls": f"tune-slider-{parameter}", "values": positions})
-    )
+    """Round-trip times [ms] for moving ``parameter``'s slider through ``positions``: to the
+    second animation frame after the new simulation arrived (the frame that shows it)."""
+    return [r["second_frame"] for r in move_timelines(pg, parameter, positions)]
 
 
 def sim_data(pg: Any, column: str) -> list[float]:
