@@ -5,6 +5,7 @@ Run from the repository root, in the project's environment::
     python benchmarks/bench_tune.py              # writes benchmarks/results/tune.txt
     python benchmarks/bench_tune.py --no-browser --no-save
     python benchmarks/bench_tune.py --no-nodelay     # the same without TCP_NODELAY (not saved)
+    python benchmarks/bench_tune.py --no-whole-messages  # Bokeh's frame-by-frame sends (not saved)
     python benchmarks/probe_tune_timeline.py     # where a move's time goes, in the page
 
 What it measures, on tube1_t4 (the built-in ``demo`` when the lab's data is absent) with the
@@ -97,7 +98,7 @@ def server_side(trial: str, moves: int) -> tuple[dict[str, list[float]], str]:
 
 
 def browser_side(
-    trial: str, moves: int, nodelay: bool = True
+    trial: str, moves: int, nodelay: bool = True, whole_messages: bool = True
 ) -> tuple[list[float], dict[str, float]] | str:
     """Round trips [ms] in headless Chromium, and the page's main-thread CPU per move [ms]
     (Chrome's ProcessTime, ScriptDuration, RecalcStyleDuration and LayoutDuration: time the
@@ -107,7 +108,14 @@ def browser_side(
         return reason
     backend = open_backend(trial=trial)
     port = free_port()
-    server = serve(backend, port=port, show=False, threaded=True, nodelay=nodelay)
+    server = serve(
+        backend,
+        port=port,
+        show=False,
+        threaded=True,
+        nodelay=nodelay,
+        whole_messages=whole_messages,
+    )
     try:
         times: list[float] = []
         with browser.page(f"http://127.0.0.1:{port}/") as pg:
@@ -147,6 +155,12 @@ def main(argv: list[str] | None = None) -> str:
         action="store_true",
         help="serve without TCP_NODELAY on the WebSocket (the comparison; implies --no-save)",
     )
+    ap.add_argument(
+        "--no-whole-messages",
+        action="store_true",
+        help="let Bokeh send a message frame by frame under its write lock (the comparison; "
+        "implies --no-save)",
+    )
     args = ap.parse_args(argv)
     trial = args.trial
     try:
@@ -165,7 +179,12 @@ def main(argv: list[str] | None = None) -> str:
     if args.no_browser:
         browser_times: list[float] | str = "not run (--no-browser)"
     else:
-        measured = browser_side(trial, args.moves, nodelay=not args.no_nodelay)
+        measured = browser_side(
+            trial,
+            args.moves,
+            nodelay=not args.no_nodelay,
+            whole_messages=not args.no_whole_messages,
+        )
         browser_times = measured if isinstance(measured, str) else measured[0]
         cpu = {} if isinstance(measured, str) else measured[1]
     if isinstance(browser_times, list):
@@ -212,7 +231,9 @@ def main(argv: list[str] | None = None) -> str:
             f"browser: {browser.chromium_path() or 'none'} (headless, software rendering)",
         ),
     ]
-    return publish(lines, RESULTS, save=not (args.no_save or args.no_nodelay))
+    return publish(
+        lines, RESULTS, save=not (args.no_save or args.no_nodelay or args.no_whole_messages)
+    )
 
 
 if __name__ == "__main__":

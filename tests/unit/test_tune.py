@@ -18,6 +18,8 @@ import pytest
 
 pytest.importorskip("panel", reason="etid tune needs the [tune] extra (panel, bokeh)")
 
+import panel as pn
+
 from etid.cli import main
 from etid.tune import scales
 from etid.tune._etid import (
@@ -34,7 +36,7 @@ from etid.tune._etid import (
     parameter_set,
     read_intervals,
 )
-from etid.tune.app import TuneApp, websocket_without_delay
+from etid.tune.app import TuneApp, websocket_whole_messages, websocket_without_delay
 from etid.tune.fitjob import FINISHED, RUNNING, STOPPED
 from etid.tune.panels import HIGHLIGHT_COLOR, sim_columns
 from etid.tune.steps import DONE, SKIPPED, STEPS, TODO, Guide
@@ -165,6 +167,91 @@ def test_the_websocket_is_set_to_no_delay_before_it_opens() -> None:
     from panel.io import server as panel_server
 
     assert websocket_without_delay() is panel_server.WSHandler
+
+
+def test_a_message_is_queued_whole_and_frees_the_write_lock_before_its_writes_end(
+    monkeypatch,
+) -> None:
+    """Bokeh awaited each frame under the write lock, so Panel found the lock taken and
+    retried 10 ms later (benchmarks/probe_tune_timeline.py): every frame of a message is
+    queued before the first write completes, in Bokeh's order, and another sender can take
+    the lock while the writes are still in flight."""
+    import asyncio
+
+    from tornado import locks
+    from tornado.websocket import WebSocketHandler
+
+    queued: list[tuple[object, bool]] = []
+    pending: list[asyncio.Future] = []
+
+    def write_message(self, frame, binary=False):
+        queued.append((frame, binary))
+        pending.append(asyncio.get_running_loop().create_future())
+        return pending[-1]
+
+    monkeypatch.setattr(WebSocketHandler, "write_message", write_message)
+
+    class Buffer:
+        def __init__(self) -> None:
+            self.ref = {"id": "b1"}
+
+        def to_bytes(self) -> bytes:
+            return b"\x00\x01"
+
+    class Message:
+        header_json, metadata_json, content_json = "h", "m", "c"
+
+        def __init__(self) -> None:
+            self._buffers = [Buffer()]
+
+    class Handler:
+        def __init__(self) -> None:
+            self.write_lock = locks.Lock()
+
+        async def send_message(self, message) -> None:  # Bokeh's, replaced
+            raise AssertionError("not replaced")
+
+    assert websocket_whole_messages(Handler) is Handler
+    assert websocket_whole_messages(Handler) is Handler  # idempotent
+
+    async def scenario() -> None:
+        h = Handler()
+        sending = asyncio.ensure_future(h.send_message(Message()))
+        await asyncio.sleep(0)
+        assert queued == [
+            ("h", False),
+            ("m", False),
+            ("c", False),
+            ('{"id": "b1"}', False),
+            (b"\x00\x01", True),
+        ]
+        assert not sending.done()  # the writes are still in flight...
+        await asyncio.wait_for(h.write_lock.acquire(), 0.1)  # ...and the lock is free
+        h.write_lock.release()
+        for f in pending:
+            f.set_result(None)
+        await asyncio.wait_for(sending, 1.0)
+
+    asyncio.run(scenario())
+    from panel.io import server as panel_server
+
+    assert websocket_whole_messages() is panel_server.WSHandler
+
+
+def test_a_slider_move_from_the_page_does_not_mark_the_page_busy(app) -> None:
+    """Panel's busy counter cost ~1.3 ms per move: a move arriving from the browser re-
+    simulates without flipping ``pn.state.busy``."""
+    flips: list[bool] = []
+    watcher = pn.state.param.watch(lambda event: flips.append(event.new), "busy")
+    try:
+        slider = app.sliders["Psource"]
+        before = app.run
+        a, b = slider.start, slider.end
+        slider._process_events({"value": a + 0.3 * (b - a)})  # as Panel applies a page's move
+    finally:
+        pn.state.param.unwatch(watcher)
+    assert app.run is not before  # the move re-simulated...
+    assert flips == []  # ...without the page being marked busy
 
 
 def test_a_log_slider_moves_its_value_by_decades(app) -> None:

@@ -20,11 +20,12 @@ from __future__ import annotations
 
 import dataclasses
 import html
+import json
 import math
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import panel as pn
 from bokeh.models import CustomJSTickFormatter
@@ -89,9 +90,13 @@ class LiveSlider(pn.widgets.FloatSlider):
 
     Panel waits 50 ms after a widget change before processing it (to merge bursts); a live
     tuner wants each move now. Moves that arrive while one is processed are still merged.
+    A move does not mark the page busy either: Panel's busy counter is for callbacks that
+    keep the user waiting, and keeping it cost ~1.3 ms of a move's ~5 ms on the server
+    (``benchmarks/probe_tune_timeline.py``, from the message received to the refresh).
     """
 
     _debounce = 0
+    _busy__ignore: ClassVar[list[str]] = ["value", "value_throttled"]
 
 
 def guided_steps(available: set[str]) -> tuple[Step, ...]:
@@ -611,6 +616,47 @@ def websocket_without_delay(handler: type | None = None) -> type:
     return handler
 
 
+def websocket_whole_messages(handler: type | None = None) -> type:
+    """Write each server message's frames in one step, holding the connection's write lock
+    only while they are queued; returns the handler class (default: Panel's ``WSHandler``),
+    whose ``send_message`` it replaces once.
+
+    Bokeh's own ``send_message`` awaits each frame's write while holding the write lock: the
+    acknowledgement of the page's slider message then keeps the lock across the event loop's
+    turns in which the slider's callback re-simulates, and Panel, finding the lock taken
+    when it sends the new panels, retries 10 ms later (``panel.io.document._dispatch_msgs``).
+    Queued at once (as Panel's own dispatch queues its frames; Tornado's stream keeps their
+    order), the lock is free again before any other callback runs. With it, a move's last
+    frame left the server 20 ms after the move instead of 31 ms
+    (``benchmarks/probe_tune_timeline.py``)."""
+    if handler is None:
+        from panel.io import server as panel_server
+
+        handler = panel_server.WSHandler
+    if getattr(handler, "_etid_whole_messages", False):
+        return handler
+    from tornado.websocket import WebSocketClosedError, WebSocketHandler
+
+    async def send_message(self: Any, message: Any) -> None:
+        try:
+            with await self.write_lock.acquire():
+                frames = [message.header_json, message.metadata_json, message.content_json]
+                writes = [WebSocketHandler.write_message(self, f) for f in frames]
+                for buffer in message._buffers:
+                    writes.append(WebSocketHandler.write_message(self, json.dumps(buffer.ref)))
+                    writes.append(
+                        WebSocketHandler.write_message(self, buffer.to_bytes(), binary=True)
+                    )
+            for write in writes:
+                await write
+        except WebSocketClosedError:
+            pass  # the page went away; its session's end is handled by on_close
+
+    handler.send_message = send_message
+    handler._etid_whole_messages = True
+    return handler
+
+
 def serve(
     backend: Backend,
     *,
@@ -618,16 +664,21 @@ def serve(
     show: bool = True,
     threaded: bool = False,
     nodelay: bool = True,
+    whole_messages: bool = True,
 ) -> Any:
     """Serve the page on 127.0.0.1:port, one :class:`TuneApp` per browser session.
 
     With ``threaded=True`` returns the server thread (``.stop()`` ends it); otherwise blocks.
     ``nodelay=False`` leaves the WebSocket as Panel opens it (:func:`websocket_without_delay`;
-    for the latency benchmark's comparison, in a process that has not served with it).
+    for the latency benchmark's comparison, in a process that has not served with it);
+    ``whole_messages=False`` leaves Bokeh's frame-by-frame sending
+    (:func:`websocket_whole_messages`), the same way.
     """
     pn.extension()
     if nodelay:
         websocket_without_delay()
+    if whole_messages:
+        websocket_whole_messages()
 
     def page() -> pn.viewable.Viewable:
         app = TuneApp(backend)
@@ -654,5 +705,6 @@ __all__ = [
     "TuneApp",
     "guided_steps",
     "serve",
+    "websocket_whole_messages",
     "websocket_without_delay",
 ]

@@ -140,6 +140,7 @@ async ({cls, values}) => {
     const t2 = performance.now();
     const got = (frames || []).filter(x => x[0] === "recv");
     out.push({
+      start_epoch: performance.timeOrigin + t0,
       changed: tc - t0, first_frame: t1 - t0, second_frame: t2 - t0,
       sent: (frames || []).filter(x => x[0] === "send").length, received: got.length,
       first_received: got.length ? got[0][1] - t0 : NaN,
@@ -153,7 +154,8 @@ async ({cls, values}) => {
 the simulation source's change and the two animation frames after it (the second shows the
 redraw: browser → server → exact simulator → server → browser → paint); with WebSocket
 frames counted in ``window._etid_ws`` (``benchmarks/probe_tune_timeline.py``) also their
-count and the first and last received."""
+count and the first and last received; ``start_epoch`` is the move's start on the Unix clock
+[ms], for lining the page's times up with the server's."""
 
 
 def move_timelines(pg: Any, parameter: str, positions: list[float]) -> list[dict[str, float]]:
