@@ -239,8 +239,8 @@ def test_a_message_is_queued_whole_and_frees_the_write_lock_before_its_writes_en
 
 
 def test_a_slider_move_from_the_page_does_not_mark_the_page_busy(app) -> None:
-    """Panel's busy counter cost ~1.3 ms per move: a move arriving from the browser re-
-    simulates without flipping ``pn.state.busy``."""
+    """Panel's busy counter is for callbacks that keep the user waiting: a move arriving
+    from the browser re-simulates without flipping ``pn.state.busy``."""
     flips: list[bool] = []
     watcher = pn.state.param.watch(lambda event: flips.append(event.new), "busy")
     try:

@@ -91,8 +91,8 @@ class LiveSlider(pn.widgets.FloatSlider):
     Panel waits 50 ms after a widget change before processing it (to merge bursts); a live
     tuner wants each move now. Moves that arrive while one is processed are still merged.
     A move does not mark the page busy either: Panel's busy counter is for callbacks that
-    keep the user waiting, and keeping it cost ~1.3 ms of a move's ~5 ms on the server
-    (``benchmarks/probe_tune_timeline.py``, from the message received to the refresh).
+    keep the user waiting, and its bookkeeping lay between the page's message and the
+    re-simulation (``benchmarks/probe_tune_timeline.py`` times that stretch).
     """
 
     _debounce = 0
