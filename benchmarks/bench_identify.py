@@ -6,7 +6,8 @@ Run from the repository root: ``python benchmarks/bench_identify.py`` (``--n 20`
 of a recorded trial, ``--quick`` for a smoke run). Prints markdown tables and writes
 ``results/identify.txt`` and ``results/identify_coverage.csv`` (with ``--tag T``:
 ``identify_coverageT.csv`` and ``identifyT.txt``; ``--data-dt 2.5e-4`` makes the data with
-the identification's own step).
+the identification's own step; ``--inner R,T,N`` gives every inner minimisation R rounds of T
+least-squares and N Nelder–Mead evaluations).
 
 1. **Coverage**: ``--n`` synthetic trials (:mod:`etid.synthetic`: the exact simulator at
    5·10⁻⁵ s, the lab's CSV format with its own rig file, AR(1) noise of correlation time
@@ -251,11 +252,17 @@ def main() -> None:
         help="exact simulator step that makes the synthetic data, s (default 5e-5; the fits' "
         "2.5e-4 makes the data with the identification's own model)",
     )
+    ap.add_argument(
+        "--inner",
+        help="R,T,N: every inner minimisation's budget (rounds, least-squares and Nelder–Mead "
+        "evaluations; default: --reduced's)",
+    )
     ap.add_argument("--tag", default="", help="rows go to results/identify_coverage<tag>.csv")
     ap.add_argument(
         "--report",
         action="store_true",
-        help="only write the report from every results/identify_coverage*.csv",
+        help="only write the report from every results/identify_coverage*.csv (with --tag T: "
+        "from identify_coverageT.csv alone, into identifyT.txt)",
     )
     args = ap.parse_args()
 
@@ -270,6 +277,17 @@ def main() -> None:
         from dataclasses import replace
 
         options = replace(options, dt_exact_s=args.dt)
+    inner = None
+    if args.inner:
+        from dataclasses import replace
+
+        try:
+            inner = tuple(int(x) for x in args.inner.split(","))
+        except ValueError:
+            inner = ()
+        if len(inner) != 3 or min(inner) < 1:
+            raise SystemExit(f"--inner {args.inner!r}: expected three positive integers R,T,N")
+        options = replace(options, rounds=inner[0], trf_nfev=inner[1], nm_maxfev=inner[2])
     seeds = (
         [int(x) for x in args.seeds.split(",")]
         if args.seeds
@@ -281,10 +299,17 @@ def main() -> None:
         setting += f", data dt {args.data_dt:g} s"
     if args.perturb != PERTURB_FRACTION:
         setting += f", start {args.perturb:.2%}"
+    if inner:
+        setting += f", inner {args.inner}"
     rows: list[dict] = []
     walls: list[float] = []
     cpus: list[float] = []
-    lines = ["# identify benchmark", ""]
+    lines = [
+        "# identify benchmark",
+        "",
+        f"Command: `python benchmarks/bench_identify.py {' '.join(sys.argv[1:])}`",
+        "",
+    ]
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         rows_path = RESULTS / f"identify_coverage{args.tag}.csv"
@@ -325,24 +350,41 @@ def main() -> None:
                 f"covered {sum(r['covered'] for r in ok)}",
                 flush=True,
             )
+    main_setting = setting  # the table's rows: this run's trials
     if args.report:
-        frames = [pd.read_csv(p) for p in sorted(RESULTS.glob("identify_coverage*.csv"))]
+        paths = (
+            [RESULTS / f"identify_coverage{args.tag}.csv"]
+            if args.tag
+            else sorted(RESULTS.glob("identify_coverage*.csv"))
+        )
+        frames = [pd.read_csv(p) for p in paths]
         df = pd.concat(frames, ignore_index=True).drop_duplicates(["setting", "trial", "parameter"])
-        per_trial = df[df["setting"] == "6 s"].groupby("trial").first()
+        if args.tag:  # the tagged run's own setting
+            main_setting = df[df["setting"].str.startswith("6 s")]["setting"].mode().iloc[0]
+        else:  # the main benchmark's
+            main_setting = "6 s"
+        per_trial = df[df["setting"] == main_setting].groupby("trial").first()
         walls, cpus = list(per_trial["wall_s"]), list(per_trial["cpu_s"])
         args.n = len(per_trial)
-        for p in sorted(RESULTS.glob("identify_data*.json")):
-            data = json.loads(p.read_text())
+        data_files = (
+            [RESULTS / f"identify_data{args.tag}.json"]
+            if args.tag
+            else sorted(RESULTS.glob("identify_data*.json"))
+        )
+        for p in data_files:
+            if p.is_file():
+                data = json.loads(p.read_text())
     else:
         df = pd.DataFrame(rows)
     if df.empty:
         df = pd.DataFrame(columns=["setting", "trial", "parameter", "verdict", "covered"])
-    long = df[df["setting"] == "6 s"]
+    long = df[df["setting"] == main_setting]
     ident = long[long["verdict"] == "identifiable"]
     cov = ident["covered"].mean() if len(ident) else float("nan")
     cov_naive = ident["covered_naive"].mean() if len(ident) else float("nan")
     lines += [
-        f"Coverage on {args.n} synthetic 6 s trials (start: truth perturbed by "
+        f"Coverage on {args.n} synthetic 6 s trials, setting `{main_setting}` (start: truth "
+        "perturbed by "
         f"{args.perturb:.2%} of each range; options {options.to_dict()}):",
         "",
         "| what | value | target |",
@@ -379,13 +421,14 @@ def main() -> None:
             f"{int(g['jagged'].sum())} |"
         )
     short = df[df["setting"].str.startswith("1.5 s") & (df["parameter"] == "Lmax")]
-    lines += [
-        "",
-        "Unidentifiable by design (1.5 s, before the end stop): Lmax verdicts "
-        + ", ".join(f"{r.trial}: {r.verdict}" for r in short.itertuples())
-        + f" ({int((short['verdict'] != 'identifiable').sum())}/{len(short)} flagged).",
-    ]
-    others = df[df["setting"].str.startswith("6 s,")]
+    if len(short):
+        lines += [
+            "",
+            "Unidentifiable by design (1.5 s, before the end stop): Lmax verdicts "
+            + ", ".join(f"{r.trial}: {r.verdict}" for r in short.itertuples())
+            + f" ({int((short['verdict'] != 'identifiable').sum())}/{len(short)} flagged).",
+        ]
+    others = df[df["setting"].str.startswith("6 s,") & (df["setting"] != main_setting)]
     for setting, g in others.groupby("setting"):
         gi = g[g["verdict"] == "identifiable"]
         base = re.sub(r", dt [0-9.e-]+ s", "", setting) if ", dt " in setting else None
