@@ -7,7 +7,8 @@ of a recorded trial, ``--quick`` for a smoke run). Prints markdown tables and wr
 ``results/identify.txt`` and ``results/identify_coverage.csv`` (with ``--tag T``:
 ``identify_coverageT.csv`` and ``identifyT.txt``; ``--data-dt 2.5e-4`` makes the data with
 the identification's own step; ``--inner R,T,N`` gives every inner minimisation R rounds of T
-least-squares and N Nelder–Mead evaluations).
+least-squares and N Nelder–Mead evaluations; ``--without speed`` leaves a signal out of the
+likelihood).
 
 1. **Coverage**: ``--n`` synthetic trials (:mod:`etid.synthetic`: the exact simulator at
    5·10⁻⁵ s, the lab's CSV format with its own rig file, AR(1) noise of correlation time
@@ -115,16 +116,20 @@ def make_trial(folder: Path, seed: int, duration_s: float, dt_sim_s: float | Non
     return read_recording(files.csv, rig=files.rig), files
 
 
-def identify_synthetic(trial, files, options, jobs: int, seed: int, perturb: float):
-    """Identify a synthetic trial from its truth perturbed (see the module docstring)."""
-    from etid.fitting.options import FitOptions
+def identify_synthetic(
+    trial, files, options, jobs: int, seed: int, perturb: float, without: tuple[str, ...] = ()
+):
+    """Identify a synthetic trial from its truth perturbed (see the module docstring);
+    ``without``: signals left out of the likelihood (weight 0)."""
+    from etid.fitting.options import DEFAULT_WEIGHTS, FitOptions
     from etid.fitting.problem import make_problem
     from etid.identify.likelihood import Likelihood
     from etid.identify.run import identify_problem
     from etid.synthetic import truth_values
 
     truth = truth_values(files.truth)
-    problem = make_problem(trial, FitOptions())
+    weights = {s: (0.0 if s in without else w) for s, w in DEFAULT_WEIGHTS.items()}
+    problem = make_problem(trial, FitOptions(weights=tuple(weights.items())))
     rng = np.random.default_rng(seed + 1)
     start = {n: truth[n] for n in problem.decision_names}
     for n in [*problem.free, "t_start"]:
@@ -257,6 +262,12 @@ def main() -> None:
         help="R,T,N: every inner minimisation's budget (rounds, least-squares and Nelder–Mead "
         "evaluations; default: --reduced's)",
     )
+    ap.add_argument(
+        "--without",
+        default="",
+        help="comma-separated signals left out of the likelihood (e.g. speed, which the lab "
+        "derives from the length)",
+    )
     ap.add_argument("--tag", default="", help="rows go to results/identify_coverage<tag>.csv")
     ap.add_argument(
         "--report",
@@ -301,6 +312,14 @@ def main() -> None:
         setting += f", start {args.perturb:.2%}"
     if inner:
         setting += f", inner {args.inner}"
+    without = tuple(x for x in args.without.split(",") if x)
+    from etid.fitting.options import DEFAULT_WEIGHTS
+
+    for x in without:
+        if x not in DEFAULT_WEIGHTS:
+            raise SystemExit(f"--without {x!r}: expected one of {', '.join(DEFAULT_WEIGHTS)}")
+    if without:
+        setting += f", without {'+'.join(without)}"
     rows: list[dict] = []
     walls: list[float] = []
     cpus: list[float] = []
@@ -316,7 +335,7 @@ def main() -> None:
         for i in range(0 if args.report else args.n_short):
             trial, files = make_trial(folder, 2000 + i, 1.5)
             res, truth, wall = identify_synthetic(
-                trial, files, options, args.jobs, 2000 + i, args.perturb
+                trial, files, options, args.jobs, 2000 + i, args.perturb, without
             )
             rows += [
                 {**r, "wall_s": wall, "cpu_s": res.cpu_time_s}
@@ -332,7 +351,7 @@ def main() -> None:
             seed = seeds[i]
             trial, files = make_trial(folder, seed, 6.0, args.data_dt)
             res, truth, wall = identify_synthetic(
-                trial, files, options, args.jobs, seed, args.perturb
+                trial, files, options, args.jobs, seed, args.perturb, without
             )
             walls.append(wall)
             cpus.append(res.cpu_time_s)
