@@ -39,6 +39,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -114,6 +115,18 @@ def make_trial(folder: Path, seed: int, duration_s: float, dt_sim_s: float | Non
     )
     files = write_trial(spec, folder / f"syn_{seed}_{duration_s:g}s")
     return read_recording(files.csv, rig=files.rig), files
+
+
+def parse_inner(text: str, option: str = "--inner") -> tuple[int, int, int]:
+    """``R,T,N`` → (rounds, least-squares evaluations, Nelder–Mead evaluations) of an inner
+    minimisation; a one-line exit naming the option otherwise."""
+    try:
+        inner = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        inner = ()
+    if len(inner) != 3 or min(inner) < 1:
+        raise SystemExit(f"{option} {text!r}: expected three positive integers R,T,N")
+    return inner  # type: ignore[return-value]
 
 
 def identify_synthetic(
@@ -278,6 +291,7 @@ def main() -> None:
     args = ap.parse_args()
 
     from etid import __version__
+    from etid.fitting.options import DEFAULT_WEIGHTS
     from etid.identify.result import IdentifyOptions
 
     global BENCH_OPTIONS
@@ -285,19 +299,9 @@ def main() -> None:
 
     options = IdentifyOptions.quick() if args.quick else BENCH_OPTIONS
     if args.dt:
-        from dataclasses import replace
-
         options = replace(options, dt_exact_s=args.dt)
-    inner = None
-    if args.inner:
-        from dataclasses import replace
-
-        try:
-            inner = tuple(int(x) for x in args.inner.split(","))
-        except ValueError:
-            inner = ()
-        if len(inner) != 3 or min(inner) < 1:
-            raise SystemExit(f"--inner {args.inner!r}: expected three positive integers R,T,N")
+    inner = parse_inner(args.inner) if args.inner else None
+    if inner:
         options = replace(options, rounds=inner[0], trf_nfev=inner[1], nm_maxfev=inner[2])
     seeds = (
         [int(x) for x in args.seeds.split(",")]
@@ -313,8 +317,6 @@ def main() -> None:
     if inner:
         setting += f", inner {args.inner}"
     without = tuple(x for x in args.without.split(",") if x)
-    from etid.fitting.options import DEFAULT_WEIGHTS
-
     for x in without:
         if x not in DEFAULT_WEIGHTS:
             raise SystemExit(f"--without {x!r}: expected one of {', '.join(DEFAULT_WEIGHTS)}")

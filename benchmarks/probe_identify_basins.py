@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 from _report import environment, publish
-from bench_identify import PERTURB_FRACTION, identify_synthetic, make_trial
+from bench_identify import PERTURB_FRACTION, identify_synthetic, make_trial, parse_inner
 
 RESULTS = Path(__file__).resolve().parent / "results" / "identify_basins.txt"
 
@@ -45,16 +45,15 @@ def probe(
 
     options = IdentifyOptions.reduced()
     trial, files = make_trial(folder, seed, 6.0, data_dt)
-    res, _, wall = identify_synthetic(trial, files, options, 2, seed, PERTURB_FRACTION)
+    res, scored, wall = identify_synthetic(trial, files, options, 2, seed, PERTURB_FRACTION)
     problem = make_problem(trial, FitOptions())
     problem.sigma.update(res.sigma)
     truth = truth_values(files.truth)
     thr = res.thresholds
     prof = options.profile_options()
     rounds, trf_nfev, nm_maxfev = inner or (prof.rounds, prof.trf_nfev, prof.nm_maxfev)
-    chi2_truth = Likelihood(problem).chi2(truth)
     lines = [
-        f"## seed {seed}: Δχ²(truth) {chi2_truth - res.chi2_ref:.2f}; corrected thresholds "
+        f"## seed {seed}: Δχ²(truth) {scored['_delta_chi2_truth']:.2f}; corrected thresholds "
         f"pointwise {thr['pointwise']:.2f}, simultaneous {thr['simultaneous']:.2f} "
         f"(τ̄ {res.noise['tau_pooled']:.2f}); identification {wall:.0f} s; from the truth: "
         f"{rounds} round(s), {trf_nfev} least-squares and {nm_maxfev} Nelder–Mead evaluations",
@@ -102,9 +101,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--tag", default="", help="with --save: results/identify_basins<tag>.txt")
     ap.add_argument("--save", action="store_true")
     args = ap.parse_args(argv)
-    inner = tuple(int(x) for x in args.inner.split(",")) if args.inner else None
-    if inner is not None and len(inner) != 3:
-        raise SystemExit(f"--inner {args.inner!r}: expected three integers R,T,N")
+    inner = parse_inner(args.inner) if args.inner else None
     seeds = [int(s) for s in args.seeds.split(",")]
     lines = [
         "# identify probe: the profiles' inner optimisation against the truth's basin",

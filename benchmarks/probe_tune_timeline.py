@@ -2,7 +2,7 @@
 
 Run from the repository root: ``python benchmarks/probe_tune_timeline.py`` (``--trial ID``,
 ``--moves N``, ``--no-nodelay``, ``--no-whole-messages``). Serves ``etid tune`` on
-127.0.0.1, drives the page in headless Chromium (as :mod:`etid.tune.browser` does for the
+127.0.0.1, drives the page in headless Chromium (:func:`etid.tune.browser.page`, as for the
 benchmark) and, for each move of Psource's slider, times from setting the slider's value in
 the page: on the server, the page's message received, the slider's re-simulation and redraw
 (``TuneApp._refresh``) started and ended, and the first and last WebSocket frame written; in
@@ -96,7 +96,6 @@ def add_server_times(rows: list[dict], times: dict[str, list[float]]) -> None:
     starts = [r["start_epoch"] for r in rows] + [np.inf]
     for i, row in enumerate(rows):
         a, b = starts[i], starts[i + 1]
-
         got = {k: [t - a for t in v if a <= t < b] for k, v in times.items()}
         first = {k: (v[0] if v else np.nan) for k, v in got.items()}
         row["server_received"] = first["received"]
@@ -129,27 +128,12 @@ def main(argv: list[str] | None = None) -> None:
         whole_messages=not args.no_whole_messages,
     )
     try:
-        from playwright.sync_api import sync_playwright
-
-        with sync_playwright() as pw:
-            chromium = pw.chromium.launch(
-                executable_path=str(browser.chromium_path()),
-                args=[*browser.CHROMIUM_ARGS, browser.MARKER],
-            )
-            pg = chromium.new_page(viewport=browser.VIEWPORT)
-            pg.add_init_script(COUNT_FRAMES_JS)
-            pg.goto(f"http://127.0.0.1:{port}/", timeout=60_000)
-            pg.wait_for_function(
-                "() => window.Bokeh && Bokeh.documents.length > 0 && "
-                "Bokeh.documents[0].get_model_by_name('tune-sim') !== null",
-                timeout=60_000,
-            )
+        with browser.page(f"http://127.0.0.1:{port}/", init_script=COUNT_FRAMES_JS) as pg:
             positions = sweep(TuneApp(backend, auto_poll=False), "Psource", args.moves)
             browser.move_timelines(pg, "Psource", positions[-3:])  # warm-up
             for v in server_times.values():
                 v.clear()
             rows = browser.move_timelines(pg, "Psource", positions)
-            chromium.close()
     finally:
         server.stop()
     add_server_times(rows, server_times)

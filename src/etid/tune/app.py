@@ -588,6 +588,15 @@ def _fit_log(job: FitJob, what: str) -> str:
     )
 
 
+def _panel_ws_handler(handler: type | None) -> type:
+    """The WebSocket handler class to patch: the one given, else Panel's ``WSHandler``."""
+    if handler is not None:
+        return handler
+    from panel.io import server as panel_server
+
+    return panel_server.WSHandler
+
+
 def websocket_without_delay(handler: type | None = None) -> type:
     """Send the page's small WebSocket messages at once (``TCP_NODELAY``); returns the
     handler class (default: Panel's ``WSHandler``), whose ``open`` it wraps once.
@@ -599,10 +608,7 @@ def websocket_without_delay(handler: type | None = None) -> type:
     connection is open. Panel's handler does not call it; with it, the median round trip of
     a slider move fell from 80 to 64 ms (``benchmarks/bench_tune.py`` with and without
     ``--no-nodelay``, back to back)."""
-    if handler is None:
-        from panel.io import server as panel_server
-
-        handler = panel_server.WSHandler
+    handler = _panel_ws_handler(handler)
     if getattr(handler, "_etid_nodelay", False):
         return handler
     opened = handler.open
@@ -627,12 +633,9 @@ def websocket_whole_messages(handler: type | None = None) -> type:
     when it sends the new panels, retries 10 ms later (``panel.io.document._dispatch_msgs``).
     Queued at once (as Panel's own dispatch queues its frames; Tornado's stream keeps their
     order), the lock is free again before any other callback runs. With it, a move's last
-    frame left the server 20 ms after the move instead of 31 ms
+    frame left the server 22 ms after the move instead of 31 ms
     (``benchmarks/probe_tune_timeline.py``)."""
-    if handler is None:
-        from panel.io import server as panel_server
-
-        handler = panel_server.WSHandler
+    handler = _panel_ws_handler(handler)
     if getattr(handler, "_etid_whole_messages", False):
         return handler
     from tornado.websocket import WebSocketClosedError, WebSocketHandler

@@ -55,8 +55,9 @@ def available() -> bool:
 
 
 @contextmanager
-def page(url: str, timeout_ms: float = 60_000):
-    """A Playwright page on ``url``, loaded until the tuner's RMSE read-out is drawn."""
+def page(url: str, timeout_ms: float = 60_000, init_script: str | None = None):
+    """A Playwright page on ``url``, loaded until the tuner's RMSE read-out is drawn;
+    ``init_script`` runs in the page before its own scripts (a probe's instrumentation)."""
     from playwright.sync_api import sync_playwright
 
     exe = chromium_path()
@@ -66,6 +67,8 @@ def page(url: str, timeout_ms: float = 60_000):
         browser = pw.chromium.launch(executable_path=str(exe), args=[*CHROMIUM_ARGS, MARKER])
         try:
             pg = browser.new_page(viewport=VIEWPORT)
+            if init_script is not None:
+                pg.add_init_script(init_script)
             pg.goto(url, timeout=timeout_ms)
             pg.wait_for_selector(".tune-rmse td[data-signal]", timeout=timeout_ms)
             pg.wait_for_function(
