@@ -139,6 +139,42 @@ def test_ctrl_c_stops_the_batch_without_tracebacks(tmp_path: Path, workers) -> N
     assert "tube1_t1" in stdout  # the summary of what was done
 
 
+def test_ctrl_c_in_a_pool_stops_its_workers_and_waits_for_its_manager_thread(
+    tmp_path: Path, workers, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Ctrl-C inside ``process_pool`` (fits, profiles and candidate refits all use it)
+    terminates the workers at once and leaves the executor's manager thread ended, its
+    wake-up pipe closed: the interpreter's exit hook (which writes to that pipe unlocked on
+    Python ≤ 3.11) cannot race the close and print a traceback. The manager is slowed, as a
+    loaded machine does."""
+    from concurrent.futures.process import _ExecutorManagerThread, _threads_wakeups
+
+    from etid._pool import process_pool
+
+    closing = _ExecutorManagerThread.join_executor_internals
+
+    def slow_close(self) -> None:
+        time.sleep(0.5)
+        closing(self)
+
+    monkeypatch.setattr(_ExecutorManagerThread, "join_executor_internals", slow_close)
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt), process_pool(2) as pool:
+        for name in ("tube1_t2", "tube1_t3"):  # each works for a minute
+            pool.submit(workers.slow, name, None, str(tmp_path), False, None)
+        deadline = time.monotonic() + 60
+        while len(list(tmp_path.glob("*.started"))) < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        processes = list(pool._processes.values())
+        manager = pool._executor_manager_thread
+        wakeup = _threads_wakeups[manager]
+        raise KeyboardInterrupt
+    assert time.monotonic() - t0 < 30
+    assert not any(proc.is_alive() for proc in processes)
+    assert not manager.is_alive()
+    assert wakeup._closed
+
+
 def test_scheduler_needs_a_tcp_or_tls_address(capsys: pytest.CaptureFixture[str]) -> None:
     for address in ("1.2.3.4:8786", "http://host:8786", "tcp://"):
         assert main(["fit", "--all", "--scheduler", address]) == 2

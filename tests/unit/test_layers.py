@@ -18,7 +18,15 @@ import pytest
 import etid
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("etid._version", "etid.errors", "etid.constants", "etid.paths", "etid._io", "etid.cli_common"),
+    (
+        "etid._version",
+        "etid.errors",
+        "etid.constants",
+        "etid.paths",
+        "etid._io",
+        "etid._pool",
+        "etid.cli_common",
+    ),
     ("etid.data", "etid.model.registry"),
     ("etid.model",),
     ("etid.parameter_sets", "etid.simulate", "etid.demo", "etid.synthetic", "etid.trials"),

@@ -20,15 +20,16 @@ import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass, replace
 from datetime import UTC, datetime
-from multiprocessing import get_context
 from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from etid._io import code_version
+from etid._pool import process_pool
 from etid.constants import DEMO_TRIAL, KIND_EVERSION, PA_PER_PSI
 from etid.data import Trial, find_bursts, threshold_estimates
 from etid.diagnose.effects import LIBRARY
@@ -321,25 +322,24 @@ def _refit_all(
 ) -> dict[str, tuple[dict[str, float], bool]]:
     """Run refit jobs (in the pool when there is one), with a progress bar on stderr."""
     out: dict[str, tuple[dict[str, float], bool]] = {}
-    bar = tqdm(
+    with tqdm(
         total=len(jobs),
         desc="candidates",
         unit="fit",
         file=sys.stderr,
         disable=not settings.progress_bar,
         leave=False,
-    )
-    if pool is None:
-        for job in jobs:
-            eid, values, _, at_cur = _refit_job(job)
-            out[eid] = (values, at_cur)
-            bar.update()
-    else:
-        for fut in as_completed([pool.submit(_refit_job, j) for j in jobs]):
-            eid, values, _, at_cur = fut.result()
-            out[eid] = (values, at_cur)
-            bar.update()
-    bar.close()
+    ) as bar:
+        if pool is None:
+            for job in jobs:
+                eid, values, _, at_cur = _refit_job(job)
+                out[eid] = (values, at_cur)
+                bar.update()
+        else:
+            for fut in as_completed([pool.submit(_refit_job, j) for j in jobs]):
+                eid, values, _, at_cur = fut.result()
+                out[eid] = (values, at_cur)
+                bar.update()
     return out
 
 
@@ -446,15 +446,11 @@ def diagnose(
     rounds: list[list[Score]] = []
     selected: list[dict[str, Any]] = []
     n_jobs = settings.jobs or min(2, os.cpu_count() or 1)
-    pool = (
-        ProcessPoolExecutor(n_jobs, mp_context=get_context("spawn"), initializer=_worker_init)
-        if n_jobs > 1
-        else None
-    )
+    workers = process_pool(n_jobs, _worker_init) if n_jobs > 1 else nullcontext(None)
     sib_problem = (
         problem_for(sibling, settings) if sibling is not None and settings.transfer else None
     )
-    try:
+    with workers as pool:
         for rnd in range(settings.max_rounds):
             cands = [e for e in library if applicable(e, spec, known)]
             if not cands:
@@ -542,9 +538,6 @@ def diagnose(
                     "after": current,
                 }
             )
-    finally:
-        if pool is not None:
-            pool.shutdown()
 
     final_dec = _decompose(problem, current, mask)
     result = _result(

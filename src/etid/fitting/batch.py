@@ -19,11 +19,9 @@ from __future__ import annotations
 
 import logging
 import os
-import signal
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
+from concurrent.futures import Future, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +29,7 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from etid._io import check_writable, code_version, read_json
+from etid._pool import process_pool
 from etid.constants import KIND_EVERSION
 from etid.errors import EtidError
 from etid.fitting.options import FitOptions
@@ -245,24 +244,11 @@ def failed_row(trial_id: str, message: str, wall_time_s: float = float("nan")) -
     }
 
 
-def _worker_init() -> None:
-    """Local workers leave Ctrl-C to the main process (which stops them), and log warnings
-    as the command line does."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _worker_setup() -> None:
+    """Local workers log warnings as the command line does."""
     from etid.cli_common import configure_logging
 
     configure_logging(quiet=True)
-
-
-def _stop(pool: ProcessPoolExecutor) -> None:
-    """Stop a pool's workers now (Ctrl-C: they ignore SIGINT). The executor has no public way
-    to (Python 3.14 adds ``terminate_workers``): its worker processes are terminated."""
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for proc in processes:
-        proc.terminate()
-    for proc in processes:
-        proc.join(timeout=10)
 
 
 def run_tasks(
@@ -299,19 +285,12 @@ def run_tasks(
             _run_dask(tasks, worker, scheduler, collect, rows, names)
         else:
             n = jobs or max(1, min(len(tasks), os.cpu_count() or 1))
-            pool = ProcessPoolExecutor(
-                max_workers=n, mp_context=get_context("spawn"), initializer=_worker_init
-            )
-            try:
+            with process_pool(n, _worker_setup) as pool:
                 futures: dict[Future, str] = {
                     pool.submit(worker, *args): name for name, args in tasks
                 }
                 for fut in as_completed(futures):
                     collect(futures[fut], fut)
-            except KeyboardInterrupt:
-                _stop(pool)
-                raise
-            pool.shutdown(wait=True)
     except KeyboardInterrupt:
         bar.close()
         done = {r.get("trial") for r in rows}

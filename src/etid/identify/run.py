@@ -21,10 +21,9 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import replace
 from datetime import UTC, datetime
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +31,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from etid._io import code_version
+from etid._pool import process_pool
 from etid.errors import EtidError
 from etid.fitting.problem import FitProblem, problem_from_result
 from etid.fitting.result import FitResult
@@ -375,36 +375,33 @@ def _run_profiles(
         if out is not None:
             result.save(out)
 
-    bar = tqdm(
+    with tqdm(
         total=total,
         initial=total - len(tasks),
         desc=f"identify {result.trial_id}",
         unit="profile",
         disable=not progress,
-    )
-    n_jobs = max(1, min(jobs or (os.cpu_count() or 1), len(tasks))) if tasks else 1
-    if scheduler and tasks:
-        from dask.distributed import Client
-        from dask.distributed import as_completed as dask_completed
+    ) as bar:
+        n_jobs = max(1, min(jobs or (os.cpu_count() or 1), len(tasks))) if tasks else 1
+        if scheduler and tasks:
+            from dask.distributed import Client
+            from dask.distributed import as_completed as dask_completed
 
-        with Client(scheduler) as client:
-            futures = [client.submit(_profile_task, *t, pure=False) for t in tasks]
-            for fut in dask_completed(futures):
-                finished(fut.result())
+            with Client(scheduler) as client:
+                futures = [client.submit(_profile_task, *t, pure=False) for t in tasks]
+                for fut in dask_completed(futures):
+                    finished(fut.result())
+                    bar.update()
+        elif n_jobs > 1:
+            with process_pool(n_jobs, _worker_init) as pool:
+                futures = [pool.submit(_profile_task, *t) for t in tasks]
+                for fut in as_completed(futures):
+                    finished(fut.result())
+                    bar.update()
+        else:
+            for t in tasks:
+                finished(_profile_task(*t))
                 bar.update()
-    elif n_jobs > 1:
-        with ProcessPoolExecutor(
-            max_workers=n_jobs, mp_context=get_context("spawn"), initializer=_worker_init
-        ) as pool:
-            futures = [pool.submit(_profile_task, *t) for t in tasks]
-            for fut in as_completed(futures):
-                finished(fut.result())
-                bar.update()
-    else:
-        for t in tasks:
-            finished(_profile_task(*t))
-            bar.update()
-    bar.close()
 
 
 def _finalise(result: IdentifyResult, thr: noise.Thresholds) -> None:
