@@ -137,7 +137,7 @@ def identify_synthetic(
     from etid.fitting.options import DEFAULT_WEIGHTS, FitOptions
     from etid.fitting.problem import make_problem
     from etid.identify.likelihood import Likelihood
-    from etid.identify.run import identify_problem
+    from etid.identify.run import identify_problem, likelihood_problem
     from etid.synthetic import truth_values
 
     truth = truth_values(files.truth)
@@ -153,7 +153,7 @@ def identify_synthetic(
     res = identify_problem(problem, start, options, key=f"bench-{seed}", jobs=jobs, progress=False)
     wall = time.perf_counter() - t0
     problem.sigma.update(res.sigma)  # the likelihood's (re-estimated) noise levels
-    chi2_truth = Likelihood(problem).chi2(truth)
+    chi2_truth = Likelihood(likelihood_problem(problem, options)).chi2(truth)
     truth = {
         **truth,
         "_delta_truth": (chi2_truth - res.chi2_ref) / res.noise["tau_pooled"],

@@ -41,12 +41,13 @@ def probe(
     from etid.fitting.problem import make_problem
     from etid.identify.likelihood import Likelihood
     from etid.identify.result import IdentifyOptions
+    from etid.identify.run import likelihood_problem
     from etid.synthetic import truth_values
 
     options = IdentifyOptions.reduced()
     trial, files = make_trial(folder, seed, 6.0, data_dt)
     res, scored, wall = identify_synthetic(trial, files, options, 2, seed, PERTURB_FRACTION)
-    problem = make_problem(trial, FitOptions())
+    problem = likelihood_problem(make_problem(trial, FitOptions()), options)
     problem.sigma.update(res.sigma)
     truth = truth_values(files.truth)
     thr = res.thresholds

@@ -339,3 +339,32 @@ def test_help_lists_identify(argv, expected, capsys) -> None:
     assert main(argv) == 0
     out = " ".join(capsys.readouterr().out.split())
     assert "identify" in out and expected in out
+
+
+def test_the_likelihood_counts_the_measured_signals_only(tmp_path) -> None:
+    """The reel speed is the length's derivative: the fit may weigh it (on a start-stop
+    trial it does), the likelihood the intervals come from does not count it again; the
+    fit's problem is left as it was, and an identification saved with another likelihood is
+    not reused."""
+    from etid.fitting.options import FitOptions
+    from etid.fitting.problem import make_problem
+    from etid.identify.likelihood import Likelihood
+    from etid.identify.run import LIKELIHOOD, _previous, likelihood_problem
+    from etid.trials import load_trial
+
+    problem = make_problem(load_trial("demo"), FitOptions())
+    assert "speed" in problem.fitted_signals()
+    lp = likelihood_problem(problem, IdentifyOptions(dt_exact_s=1e-4))
+    assert lp.fitted_signals() == ("pressure", "flow", "length")
+    assert Likelihood(lp).signals == ("pressure", "flow", "length")
+    assert lp.options.dt_exact_s == 1e-4 and problem.options.dt_exact_s != 1e-4
+    assert "speed" in problem.fitted_signals() and lp.sigma is problem.sigma
+
+    res = _toy_result(tmp_path)
+    out = tmp_path / "toy.identify.json"
+    res.likelihood = LIKELIHOOD
+    res.save(out)
+    assert _previous(out, res.fit_sha256, res.profile_digest) is not None
+    res.likelihood = "Gaussian, every fitted signal counted"
+    res.save(out)
+    assert _previous(out, res.fit_sha256, res.profile_digest) is None

@@ -10,6 +10,7 @@ log-scaled parameters); reports are in physical units.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -35,7 +36,7 @@ from etid.fitting.result import FitResult, Scores
 from etid.model import exact, sensors
 from etid.model.options import ModelOptions, preset
 from etid.model.registry import BOUNDS_TABLE, MODEL_INDEX, NUISANCE_NAMES, REGISTRY
-from etid.model.sensors import AUTHOR_FLOW_GAIN_MAY, SIGNALS, nuisance_values
+from etid.model.sensors import AUTHOR_FLOW_GAIN_MAY, DERIVED_SIGNALS, SIGNALS, nuisance_values
 from etid.parameter_sets import ParameterSet
 from etid.simulate import n_steps_for
 
@@ -277,6 +278,13 @@ class FitProblem:
     def fitted_signals(self) -> tuple[str, ...]:
         """The signals with a non-zero weight."""
         return tuple(s for s in SIGNALS if self.weights.get(s, 0.0) != 0.0)
+
+    def measured_only(self) -> FitProblem:
+        """The same problem without the derived signals (:data:`DERIVED_SIGNALS`, weight 0):
+        what a likelihood counts. A shallow copy: the noise levels are the same dict."""
+        p = copy.copy(self)
+        p.weights = {s: (0.0 if s in DERIVED_SIGNALS else w) for s, w in self.weights.items()}
+        return p
 
     def residual_vector(self, pred: Mapping[str, np.ndarray], weighted: bool = True) -> np.ndarray:
         """The residuals of the fitted signals, concatenated in ``SIGNALS`` order: weighted,

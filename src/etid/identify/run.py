@@ -44,8 +44,9 @@ MAX_RESTARTS = 2
 """Times the profiles restart from a lower point one of them found."""
 LIKELIHOOD = (
     "Gaussian, per-signal noise level sigma (maximum likelihood: the residual RMS at the "
-    "optimum), samples independent (corrected by the effective sample size); offsets and "
-    "flow gain profiled out in closed form; exact simulator at the fit's step"
+    "optimum), samples independent (corrected by the effective sample size); the measured "
+    "signals only (pressure, flow, reel length: the reel speed is the length's derivative); "
+    "offsets and flow gain profiled out in closed form; exact simulator at the fit's step"
 )
 
 
@@ -186,6 +187,18 @@ def identify(
     )
 
 
+def likelihood_problem(problem: FitProblem, options: IdentifyOptions) -> FitProblem:
+    """The problem whose likelihood is profiled: the fit's, on the measured signals only
+    (:meth:`~etid.fitting.problem.FitProblem.measured_only`: the reel speed is the length's
+    derivative, counting it again would narrow every interval that timing sets), at the
+    identification's simulator step. A copy: the fit's problem is left as it was, but for its
+    noise levels (shared, re-estimated by the identification)."""
+    p = problem.measured_only()
+    if options.dt_exact_s is not None:  # a finer exact simulator than the fit's
+        p.options = replace(p.options, dt_exact_s=float(options.dt_exact_s))
+    return p
+
+
 def identify_problem(
     problem: FitProblem,
     start: dict[str, float],
@@ -206,8 +219,7 @@ def identify_problem(
     c_all = time.process_time()
     options = options or IdentifyOptions()
     say = say or (lambda _m: None)
-    if options.dt_exact_s is not None:  # a finer exact simulator than the fit's
-        problem.options = replace(problem.options, dt_exact_s=float(options.dt_exact_s))
+    problem = likelihood_problem(problem, options)
     lik = Likelihood(problem)
     checksum = key
     digest = options.profile_digest()
@@ -431,6 +443,8 @@ def _previous(out: str | Path | None, checksum: str, digest: str) -> IdentifyRes
     except EtidError:
         return None
     if prev.fit_sha256 != checksum or prev.profile_digest != digest:
+        return None
+    if prev.likelihood != LIKELIHOOD:  # written by an etid with another likelihood
         return None
     return prev
 

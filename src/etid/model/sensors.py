@@ -44,6 +44,11 @@ from etid.model.registry import NUISANCE_NAMES, REGISTRY
 SIGNALS = ("pressure", "flow", "length", "speed")
 """Fitted signals: housing pressure, source flow, reel length and the reel's speed."""
 
+DERIVED_SIGNALS = ("speed",)
+"""Signals computed from another signal's samples (the reel speed is the lab's derivative of
+the reel length, ``reel_lin_mm_2``): a fit may weigh them, a likelihood does not count them
+as measurements of their own."""
+
 OUTPUTS = {"pressure": "P_sensor", "flow": "f_source", "length": "L", "speed": "L_dot"}
 """The model output behind each signal (names of the simulators' trajectory columns)."""
 
