@@ -22,6 +22,17 @@ def _init(setup: Callable[[], None] | None) -> None:
         setup()
 
 
+def one_numba_thread() -> None:
+    """A worker's ``setup`` when the parallelism is over tasks: numba's parallel loops use one
+    thread per worker process, so two workers do not each start a thread per core."""
+    try:
+        import numba
+
+        numba.set_num_threads(1)
+    except (ImportError, ValueError):
+        pass
+
+
 @contextmanager
 def process_pool(
     n_workers: int, setup: Callable[[], None] | None = None

@@ -29,7 +29,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from etid._io import code_version
-from etid._pool import process_pool
+from etid._pool import one_numba_thread, process_pool
 from etid.constants import DEMO_TRIAL, KIND_EVERSION, PA_PER_PSI
 from etid.data import Trial, find_bursts, threshold_estimates
 from etid.diagnose.effects import LIBRARY
@@ -281,12 +281,6 @@ def _defaults(ev: Evaluator) -> dict[str, float]:
     return out
 
 
-def _worker_init() -> None:
-    import numba
-
-    numba.set_num_threads(1)
-
-
 def _refit_job(args: tuple) -> tuple[str, dict[str, float], float, bool]:
     """One candidate's refit in a worker: (id, values, −2 ln L, reported at the current
     model). ``n_screen`` 0: the nested refit from the current optimum
@@ -446,7 +440,7 @@ def diagnose(
     rounds: list[list[Score]] = []
     selected: list[dict[str, Any]] = []
     n_jobs = settings.jobs or min(2, os.cpu_count() or 1)
-    workers = process_pool(n_jobs, _worker_init) if n_jobs > 1 else nullcontext(None)
+    workers = process_pool(n_jobs, one_numba_thread) if n_jobs > 1 else nullcontext(None)
     sib_problem = (
         problem_for(sibling, settings) if sibling is not None and settings.transfer else None
     )

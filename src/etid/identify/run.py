@@ -31,7 +31,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from etid._io import code_version
-from etid._pool import process_pool
+from etid._pool import one_numba_thread, process_pool
 from etid.errors import EtidError
 from etid.fitting.problem import FitProblem, problem_from_result
 from etid.fitting.result import FitResult
@@ -59,16 +59,6 @@ def identify_path(fit_path: str | Path) -> Path:
     """``<fit>.identify.json`` beside the fit file."""
     p = Path(fit_path)
     return p.with_name(p.stem + ".identify.json")
-
-
-def _worker_init() -> None:
-    """One numba thread per worker process: the parallelism is over parameters."""
-    try:
-        import numba
-
-        numba.set_num_threads(1)
-    except (ImportError, ValueError):
-        pass
 
 
 def _profile_task(
@@ -405,7 +395,7 @@ def _run_profiles(
                     finished(fut.result())
                     bar.update()
         elif n_jobs > 1:
-            with process_pool(n_jobs, _worker_init) as pool:
+            with process_pool(n_jobs, one_numba_thread) as pool:
                 futures = [pool.submit(_profile_task, *t) for t in tasks]
                 for fut in as_completed(futures):
                     finished(fut.result())
