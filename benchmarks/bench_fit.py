@@ -2,7 +2,10 @@
 
 Run from the repository root: ``python benchmarks/bench_fit.py`` (``--one-only`` skips the
 batch). Fits go to a temporary folder (the committed ``fits/`` are untouched), with the default
-options and ``--force`` semantics. Prints a markdown table and writes ``results/fit.txt``.
+options and ``--force`` semantics. The one trial is the user's command, ``etid fit --trial ID
+--force`` in a fresh process (start-up, fit, figure and JSON), with its default ``--jobs`` (one
+worker process per core for the independent starts and runs) and again with ``--jobs 1`` (all
+in one process; the same result). Prints a markdown table and writes ``results/fit.txt``.
 Targets (issue 3): one trial ≤ 60 s on 2 cores (aim 20 s), all nine ≤ 5 min.
 """
 
@@ -11,6 +14,8 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -36,26 +41,28 @@ def main() -> None:
     args = ap.parse_args()
 
     from etid import __version__
-    from etid.fitting.batch import fit_and_save, fit_many
+    from etid.fitting.batch import fit_many
     from etid.fitting.options import FitOptions
     from etid.parameter_sets import parameter_set
     from etid.simulate import simulate
-    from etid.trials import load_trial
 
     simulate(parameter_set("demo"), t_end=0.1)  # numba: load or compile the kernel first
     lines = ["# fit benchmark", ""]
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
-        trial = load_trial(args.trial)
-        t0 = time.perf_counter()
-        res, _, _ = fit_and_save(trial, FitOptions(), out_dir=out, force=True)
-        one = time.perf_counter() - t0
-        lines += [
-            "| what | wall time [s] | target |",
-            "| --- | ---: | --- |",
-            f"| one trial ({args.trial}), fit + figure | {one:.1f} | ≤ 60 s (aim 20 s) |",
-        ]
-        print(f"one trial {args.trial}: {one:.1f} s (fit {res.wall_time_s:.1f} s)", flush=True)
+        lines += ["| what | wall time [s] | target |", "| --- | ---: | --- |"]
+        for jobs, label in ((None, "default --jobs"), (1, "--jobs 1")):
+            cmd = [sys.executable, "-m", "etid", "fit", "--trial", args.trial, "--force", "-q"]
+            cmd += ["--out-dir", str(out / f"one{jobs or ''}")]
+            cmd += [] if jobs is None else ["--jobs", str(jobs)]
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+            one = time.perf_counter() - t0
+            lines.append(
+                f"| one trial ({args.trial}), `etid fit --trial {args.trial} --force` "
+                f"({label}): start-up, fit, figure | {one:.1f} | ≤ 60 s (aim 20 s) |"
+            )
+            print(f"one trial {args.trial} ({label}): {one:.1f} s", flush=True)
         if not args.one_only:
             t0 = time.perf_counter()
             summary = fit_many(

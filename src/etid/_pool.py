@@ -1,4 +1,5 @@
-"""Local worker processes for the batches (fits, profiles, candidate refits), one policy.
+"""Local worker processes for the batches (fits, profiles, candidate refits) and for the
+independent runs inside one fit, one policy.
 
 Workers are spawned (no inherited CasADi or numba state) and ignore SIGINT: Ctrl-C in a
 terminal reaches the whole process group, and the main process alone decides what to do.
@@ -9,11 +10,15 @@ command's one-line message.
 
 from __future__ import annotations
 
+import os
 import signal
-from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager
 from multiprocessing import get_context
+from typing import Any, Generic, TypeVar
+
+R = TypeVar("R")
 
 
 def _init(setup: Callable[[], None] | None) -> None:
@@ -68,3 +73,94 @@ def stop(pool: ProcessPoolExecutor) -> None:
         proc.join(timeout=10)
     if manager is not None:
         manager.join(timeout=10)
+
+
+class Tasks:
+    """Independent tasks of one job, run in this process or in a pool of worker processes.
+
+    The results are the same either way: every task is a module-level function of its
+    arguments alone (its own seed among them), and the results come back in the order of the
+    arguments. Here, a task runs when its result is asked for; in a pool, when it is handed
+    over, and meanwhile this process goes on.
+    """
+
+    def __init__(self, pool: ProcessPoolExecutor | None = None) -> None:
+        self.pool = pool
+
+    @property
+    def serial(self) -> bool:
+        return self.pool is None
+
+    def start(self, fn: Callable[..., R], *args: Any) -> Started[R]:
+        """``fn(*args)``, started now in a pool (here: when its ``result()`` is asked for)."""
+        if self.pool is None:
+            return Deferred(fn, args)
+        return self.pool.submit(fn, *args)
+
+    def map(self, fn: Callable[..., R], args: Sequence[tuple[Any, ...]]) -> list[R]:
+        """``[fn(*a) for a in args]``."""
+        started = [self.start(fn, *a) for a in args]
+        return [f.result() for f in started]
+
+    def until(
+        self,
+        fn: Callable[..., R],
+        args: Sequence[tuple[Any, ...]],
+        done: Callable[[list[R]], bool],
+        first: int = 0,
+    ) -> list[R]:
+        """The results of ``fn(*a)`` in order, stopping before the first task for which
+        ``done(results so far)`` holds: the loop ``for a in args: if done(out): break;
+        out.append(fn(*a))``. In a pool the ``first`` tasks (those the condition cannot stop)
+        start at once, the others one after the other, so that no work past the stop is
+        started."""
+        out: list[R] = []
+        started: dict[int, Started[R]] = {}
+        if self.pool is not None:
+            started = {i: self.start(fn, *args[i]) for i in range(min(first, len(args)))}
+        try:
+            for i, a in enumerate(args):
+                if done(out):
+                    break
+                task = started.pop(i, None) or self.start(fn, *a)
+                out.append(task.result())
+        finally:
+            for task in started.values():
+                task.cancel()
+        return out
+
+
+class Deferred(Generic[R]):
+    """A task of :class:`Tasks` without a pool: run when its result is first asked for."""
+
+    def __init__(self, fn: Callable[..., R], args: tuple[Any, ...]) -> None:
+        self.fn, self.args = fn, args
+        self.value: list[R] = []
+
+    def result(self) -> R:
+        if not self.value:
+            self.value.append(self.fn(*self.args))
+        return self.value[0]
+
+    def cancel(self) -> bool:
+        return not self.value
+
+
+def default_jobs(limit: int) -> int:
+    """One worker per core, at most ``limit``."""
+    return max(1, min(limit, os.cpu_count() or 1))
+
+
+@contextmanager
+def tasks(jobs: int) -> Iterator[Tasks]:
+    """:class:`Tasks` in this process (``jobs`` = 1) or in a pool of ``jobs`` workers (numba
+    with one thread each, :func:`one_numba_thread`)."""
+    if jobs <= 1:
+        yield Tasks()
+        return
+    with process_pool(jobs, one_numba_thread) as pool:
+        yield Tasks(pool)
+
+
+Started = Future[R] | Deferred[R]
+"""A task handed to :meth:`Tasks.start`: ``result()`` waits for (or computes) its value."""

@@ -540,10 +540,10 @@ def cmd_fit(args: argparse.Namespace) -> int:
     from etid.report.text import fit_verdict
 
     is_batch = bool(args.all or args.tube is not None)
-    if not is_batch and (args.jobs is not None or args.scheduler):
+    if not is_batch and args.scheduler:
         raise EtidError(
-            "--jobs and --scheduler run batches (--all or --tube N); a single --trial or "
-            "--data fits here, in this process"
+            "--scheduler runs batches (--all or --tube N); a single --trial or --data fits "
+            "here, its independent starts and runs in --jobs local processes"
         )
     if is_batch and (args.trial or args.data):
         raise EtidError("--all/--tube fit a batch of recorded trials: expected no --trial/--data")
@@ -599,6 +599,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
         data_dir=args.data_dir,
         figure=fit_figure,
         progress=log.info,
+        jobs=batch.single_fit_jobs(args.jobs, options),
     )
     if skipped:
         log.info("%s: already fitted with the same data, options and code (--force refits)", path)

@@ -203,12 +203,15 @@ def add_fits_dir(p: argparse.ArgumentParser, help: str = "folder of saved fits")
 
 
 def add_batch(p: argparse.ArgumentParser) -> None:
-    """``--jobs N`` and ``--scheduler ADDRESS`` of a batch."""
+    """``--jobs N`` (of a batch, or of a single fit) and ``--scheduler ADDRESS`` (of a
+    batch)."""
     p.add_argument(
         "--jobs",
         metavar="N",
         type=positive_int,
-        help="parallel local processes of a batch (default: one per core)",
+        help="parallel local processes: of a batch, one trial each (default: one per core); "
+        "of a single fit, its independent starts and runs (default: one per core, at most 4; "
+        "--fast: 1); the result is the same",
     )
     p.add_argument(
         "--scheduler",

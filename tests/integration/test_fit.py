@@ -36,6 +36,20 @@ def demo_fit(tmp_path_factory: pytest.TempPathFactory) -> tuple[FitResult, Path]
     return res, path
 
 
+def test_a_fit_in_worker_processes_is_the_fit_made_here(
+    demo_fit: tuple[FitResult, Path],
+) -> None:
+    """``jobs=2``: the multiple-shooting starts are solved in two worker processes; the result
+    is the one the fixture made in this process, to the last digit."""
+    res, _ = demo_fit
+    opts = FitOptions.from_dict(res.fit_options)
+    pooled = fit(make_problem(load_trial("demo"), opts), jobs=2)
+    assert pooled.parameters == res.parameters
+    assert pooled.nuisance == res.nuisance
+    assert [s.exact_cost for s in pooled.solver.starts] == [s.exact_cost for s in res.solver.starts]
+    assert pooled.rmse["exact"] == res.rmse["exact"]
+
+
 def test_synthetic_recovery(demo_fit: tuple[FitResult, Path]) -> None:
     """The truth comes back from a fit that does not start at it."""
     res, _ = demo_fit

@@ -18,6 +18,7 @@ import pytest
 from etid.cli import main
 from etid.errors import EtidError
 from etid.fitting import batch
+from etid.fitting.batch import SINGLE_FIT_MAX_JOBS, single_fit_jobs
 from etid.fitting.options import FitOptions
 
 WORKERS = '''
@@ -191,11 +192,17 @@ def test_scheduler_without_the_dask_extra(
     assert err.count("\n") == 1 and "pip install 'etid[dask]'" in err
 
 
-def test_scheduler_and_jobs_are_for_batches(capsys: pytest.CaptureFixture[str]) -> None:
-    for extra in (["--scheduler", "tcp://localhost:8786"], ["--jobs", "2"]):
-        assert main(["fit", "--trial", "demo", *extra]) == 2
-        err = capsys.readouterr().err
-        assert err.count("\n") == 1 and "run batches (--all or --tube N)" in err
+def test_the_scheduler_is_for_batches(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["fit", "--trial", "demo", "--scheduler", "tcp://localhost:8786"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "runs batches (--all or --tube N)" in err
+
+
+def test_a_single_fit_runs_in_one_process_per_core_unless_quick() -> None:
+    assert single_fit_jobs(3, FitOptions()) == 3
+    assert single_fit_jobs(None, FitOptions.quick()) == 1
+    n = single_fit_jobs(None, FitOptions())
+    assert 1 <= n <= SINGLE_FIT_MAX_JOBS and n == min(SINGLE_FIT_MAX_JOBS, os.cpu_count() or 1)
 
 
 def test_scheduler_help_says_it_must_be_trusted(capsys: pytest.CaptureFixture[str]) -> None:

@@ -52,7 +52,7 @@ def fake_fit(monkeypatch: pytest.MonkeyPatch) -> list[str]:
         pytest.skip(f"{TEMPLATE} not in the checkout")
     fitted: list[str] = []
 
-    def fit(problem, progress=None, data_dir=None):
+    def fit(problem, progress=None, data_dir=None, jobs=1):
         fitted.append(problem.trial.id)
         return stand_in(problem.trial, problem.options)
 

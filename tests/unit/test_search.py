@@ -3,8 +3,11 @@ best point of any run or proposal (a small budget: the logic, not the recovery).
 
 from __future__ import annotations
 
+import operator
+
 import pytest
 
+from etid._pool import Tasks, tasks
 from etid.data import read_recording
 from etid.fitting import optimum
 from etid.fitting.objective import ExactObjective
@@ -57,3 +60,36 @@ def test_search_is_never_worse_than_a_proposal(problem_and_truth):
         problem, start, n_runs=1, seed=2, budget=SMALL, proposals=[{**start, **truth}]
     )
     assert res.J <= J_truth + 1e-9
+
+
+def test_the_search_in_worker_processes_is_the_search_made_here(problem_and_truth):
+    """Two worker processes: the event variants' starts, the runs (with the speculative
+    ones past the stop discarded) and their simulation counts are those made here."""
+    problem, _ = problem_and_truth
+    budget = {**SMALL, "refined_starts": 3}
+    args = dict(n_runs=2, seed=3, budget=budget)
+    here = optimum.search(problem, problem.start_values(), **args)
+    with tasks(2) as pool:
+        pooled = optimum.search(problem, problem.start_values(), **args, tasks=pool)
+    assert pooled.values == here.values and pooled.J == here.J
+    assert [(r.J, r.nfev, r.stages) for r in pooled.runs] == [
+        (r.J, r.nfev, r.stages) for r in here.runs
+    ]
+    assert pooled.nfev == here.nfev
+
+
+@pytest.mark.parametrize(("stop_at", "first"), [(0, 0), (3, 2), (10, 3), (10, 8), (100, 2)])
+def test_tasks_until_stops_where_the_loop_here_stops(stop_at: int, first: int) -> None:
+    """``until`` in a pool returns what the serial loop returns, whatever started ahead."""
+    args = [(i, 1) for i in range(8)]
+
+    def done(out: list[int]) -> bool:
+        return sum(out) >= stop_at
+
+    here = Tasks().until(operator.add, args, done, first=first)
+    with tasks(2) as pool:
+        assert pool.until(operator.add, args, done, first=first) == here
+        assert pool.map(operator.add, args) == Tasks().map(operator.add, args)
+    assert here == [i + 1 for i in range(len(here))]
+    assert done(here) or len(here) == 8
+    assert not here or not done(here[:-1])  # it stopped at the first point it could

@@ -55,6 +55,23 @@ class BatchInterrupted(KeyboardInterrupt):
         self.pending = pending
 
 
+SINGLE_FIT_MAX_JOBS = 4
+"""Worker processes worth giving a single fit: it has at most four independent tasks at a
+time (its multiple-shooting starts)."""
+
+
+def single_fit_jobs(jobs: int | None, options: FitOptions) -> int:
+    """Worker processes of a single fit (``etid fit --trial``, a fit before an
+    identification): ``jobs``, else one per core (at most :data:`SINGLE_FIT_MAX_JOBS`) for
+    the full budget and none for a quick look (its few seconds of work would not pay for
+    starting them)."""
+    from etid._pool import default_jobs
+
+    if jobs is not None:
+        return jobs
+    return 1 if options.is_quick else default_jobs(SINGLE_FIT_MAX_JOBS)
+
+
 def select_trials(all_trials: bool = False, tube: int | None = None) -> list[str]:
     """Eversion trials of the manifest: all of them, or those of one tube (May and July)."""
     from etid.data import load_manifest
@@ -154,10 +171,12 @@ def fit_and_save(
     verbose: bool = False,
     figure: FigureWriter | None = None,
     progress: Callable[[str], None] | None = None,
+    jobs: int = 1,
 ) -> tuple[FitResult, Path, bool]:
     """Fit one trial unless its saved fit is current (:func:`fit_status`); write
     ``<out_dir>/<trial>.json`` and, with ``figure``, its figure (the figure first, the JSON
-    last). ``progress`` receives one line per step (``verbose``: printed).
+    last). ``progress`` receives one line per step (``verbose``: printed). ``jobs``: worker
+    processes for the fit's independent starts and runs (:func:`etid.fitting.fit.fit`).
 
     Returns:
         (result, path of the JSON, skipped).
@@ -182,7 +201,7 @@ def fit_and_save(
     def step(msg: str) -> None:
         say(f"[{trial.id}] {msg}")
 
-    res = fit(make_problem(trial, options), progress=step, data_dir=data_dir)
+    res = fit(make_problem(trial, options), progress=step, data_dir=data_dir, jobs=jobs)
     if figure is not None:  # the figure first: a result on disk means its outputs are complete
         figure(res, trial, path.with_suffix(""), data_dir)
     res.save(path)

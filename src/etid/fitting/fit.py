@@ -19,6 +19,12 @@ Steps (each recorded in the result's :class:`~etid.fitting.result.SolverRecord`)
 4. **Validate**: the reported errors are those of the exact simulator; the covariance of the
    decision variables comes from the exact simulator's residual Jacobian
    (:mod:`etid.fitting.covariance`).
+
+With ``jobs`` > 1 the independent parts run in worker processes (:class:`etid._pool.Tasks`):
+the multiple-shooting starts, the forced starts of each variant of the events and the
+free-running screen (both started with the multiple shooting: they do not depend on its
+result, :func:`etid.fitting.optimum.prepare`) and the runs of the search. Every part has its
+own seed and the results are taken in order, so the fit is the one made in one process.
 """
 
 from __future__ import annotations
@@ -32,6 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from etid._io import code_version
+from etid._pool import Tasks
+from etid._pool import tasks as pool_tasks
 from etid.constants import KIND_EVERSION, PRESET_EVTMOD
 from etid.errors import EtidError
 from etid.fitting import optimum
@@ -89,22 +97,45 @@ class FitRun:
     wall_time_s: float = 0.0
 
 
-def _stage_record(nlp: ShootingNLP, r: StageResult, exact_cost: float) -> StageRecord:
+def _stage_record(
+    stage: Smoothing, build_time_s: float, r: StageResult, exact_cost: float
+) -> StageRecord:
     return StageRecord(
         smoothing=r.smoothing,
-        mode_time_constant_s=nlp.stage.mode_time_constant_s,
+        mode_time_constant_s=stage.mode_time_constant_s,
         status=r.status,
         success=r.success,
         iterations=r.iterations,
         smooth_cost=r.cost,
         exact_cost=exact_cost,
-        build_time_s=nlp.build_time_s,
+        build_time_s=build_time_s,
         wall_time_s=r.wall_time_s,
     )
 
 
-def run_fit(problem: FitProblem, progress: Progress = _quiet) -> FitRun:
-    """Fit one problem (see the module docstring); the records of every step."""
+def _first_stage_nlp(problem: FitProblem) -> ShootingNLP:
+    s, tau, h, it = problem.options.stages[0]
+    return ShootingNLP(problem, Smoothing(s, tau), h, it)
+
+
+def _solve_first_stage(
+    problem: FitProblem, i: int, start: Mapping[str, float], nlp: ShootingNLP | None
+) -> tuple[float, dict[str, float], StageResult, float]:
+    """Stage 1 from start ``i`` (a task of :func:`run_fit`; ``nlp``: the stage's NLP when run
+    here, built anew in a worker): (exact cost, values with the profiled nuisance, result,
+    the NLP's build time [s])."""
+    nlp = nlp or _first_stage_nlp(problem)
+    X0 = initial_states(problem, nlp.model, start, from_measurements=bool(i % 2))
+    r = nlp.solve(start, X0)
+    c_ex, v_ex = problem.profiled(r.values)
+    return c_ex, v_ex, r, nlp.build_time_s
+
+
+def run_fit(problem: FitProblem, progress: Progress = _quiet, tasks: Tasks | None = None) -> FitRun:
+    """Fit one problem (see the module docstring); the records of every step. ``tasks``:
+    where the independent starts and runs go (default: here, one after the other; the
+    result is the same)."""
+    tasks = tasks or Tasks()
     t_all = time.perf_counter()
     opt = problem.options
     rng = np.random.default_rng(opt.seed)
@@ -126,13 +157,15 @@ def run_fit(problem: FitProblem, progress: Progress = _quiet) -> FitRun:
 
     # stage 1 from every start; nodes from the start's exact simulation, or (every other
     # start) from the measurements
-    nlp = ShootingNLP(problem, stages[0], max_steps[0], max_iters[0])
+    first = _first_stage_nlp(problem) if tasks.serial else None  # in a worker: built there
+    started = [tasks.start(_solve_first_stage, problem, i, s, first) for i, s in enumerate(starts)]
+    prepared = None
+    if opt.search == "global":  # what the global search can do before its start is known
+        prepared = optimum.prepare(problem, int(rng.integers(1 << 31)), tasks=tasks)
+    solved = [t.result() for t in started]
     start_recs: list[StartRecord] = []
     stage1: list[tuple[float, dict[str, float], StageResult]] = []
-    for i, s in enumerate(starts):
-        X0 = initial_states(problem, nlp.model, s, from_measurements=bool(i % 2))
-        r = nlp.solve(s, X0)
-        c_ex, v_ex = problem.profiled(r.values)
+    for i, (c_ex, v_ex, r, _) in enumerate(solved):
         start_recs.append(
             StartRecord(
                 start=i,
@@ -154,7 +187,8 @@ def run_fit(problem: FitProblem, progress: Progress = _quiet) -> FitRun:
     exact_best = (best[0], best[1])
     last = best[2]
     smooth_best = last  # the stage result that scores best on the exact simulator
-    stage_recs = [_stage_record(nlp, last, best[0])]
+    build_s = first.build_time_s if first is not None else solved[0][3]
+    stage_recs = [_stage_record(stages[0], build_s, last, best[0])]
     candidates = [(c, v) for c, v, _ in stage1[: opt.n_polish]]
     sigma_floor: dict[str, float] = {}
     if opt.reweight:
@@ -172,7 +206,7 @@ def run_fit(problem: FitProblem, progress: Progress = _quiet) -> FitRun:
         nlp = ShootingNLP(problem, stage, h, it)
         r = nlp.solve(last.values, last.states)
         c_ex, v_ex = problem.profiled(r.values)
-        stage_recs.append(_stage_record(nlp, r, c_ex))
+        stage_recs.append(_stage_record(stage, nlp.build_time_s, r, c_ex))
         progress(
             f"smoothing {stage.smoothing:g}: {r.status} in {r.iterations} it, smooth cost "
             f"{r.cost:.3g}, exact {c_ex:.3g} ({r.wall_time_s:.1f} s)"
@@ -209,8 +243,8 @@ def run_fit(problem: FitProblem, progress: Progress = _quiet) -> FitRun:
         if pol.cost <= exact_best[0]:
             final = pol.values
     optimum_rec = None
-    if opt.search == "global":
-        final, optimum_rec = _global_search(problem, final, screened, rng, progress)
+    if prepared is not None:
+        final, optimum_rec = _global_search(problem, final, screened, prepared, progress, tasks)
     return FitRun(
         screen=screen_rec,
         starts=start_recs,
@@ -230,8 +264,9 @@ def _global_search(
     problem: FitProblem,
     shooting_final: dict[str, float],
     screened: list[tuple[float, dict[str, float]]],
-    rng: np.random.Generator,
+    prepared: optimum.Prepared,
     progress: Progress,
+    tasks: Tasks,
 ) -> tuple[dict[str, float], OptimumRecord]:
     """The global stage (:mod:`etid.fitting.optimum`): independent runs of the search (a
     teacher-forced fit at the switching events read off the reel, the thresholds from its
@@ -245,9 +280,11 @@ def _global_search(
         problem,
         start,
         n_runs=opt.n_runs,
-        seed=int(rng.integers(1 << 31)),
+        seed=prepared.seed,
         proposals=[shooting_final] + [v for _, v in screened[:10]],
         progress=progress,
+        tasks=tasks,
+        prepared=prepared,
     )
     J_shoot, _ = ExactObjective(problem, start).full_values(shooting_final)
     names = (*problem.free, *problem.nuisance)
@@ -340,10 +377,16 @@ def _solver_record(run: FitRun) -> SolverRecord:
 
 
 def fit(
-    problem: FitProblem, progress: Progress = _quiet, data_dir: str | Path | None = None
+    problem: FitProblem,
+    progress: Progress = _quiet,
+    data_dir: str | Path | None = None,
+    jobs: int = 1,
 ) -> FitResult:
-    """Fit a problem and validate it on the exact simulator (see the module docstring)."""
-    run = run_fit(problem, progress)
+    """Fit a problem and validate it on the exact simulator (see the module docstring).
+    ``jobs`` > 1: the independent starts and runs in that many worker processes (the same
+    result, sooner)."""
+    with pool_tasks(jobs) as tasks:
+        run = run_fit(problem, progress, tasks)
     final = run.final
     values = {n: final[n] for n in problem.free}
     nuisance = nuisance_values({k: final[k] for k in problem.nuisance})
@@ -393,12 +436,13 @@ def fit_trial(
     *,
     data_dir: str | Path | None = None,
     progress: Progress = _quiet,
+    jobs: int = 1,
 ) -> FitResult:
-    """``etid fit --trial ID`` as a function: load, fit, validate.
+    """``etid fit --trial ID`` as a function: load, fit, validate (``jobs``: see :func:`fit`).
 
     >>> from etid.fitting.fit import fit_trial
     >>> result = fit_trial("demo")            # doctest: +SKIP
     >>> print(result.summary())               # doctest: +SKIP
     """
     t = trial if isinstance(trial, Trial) else load_trial(trial, data_dir)
-    return fit(make_problem(t, options), progress, data_dir)
+    return fit(make_problem(t, options), progress, data_dir, jobs)

@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import qmc
 
+from etid._pool import Started, Tasks
 from etid.fitting import events as ev
 from etid.fitting.cmaes import cmaes, local_search
 from etid.fitting.objective import BAD, THRESHOLDS, ExactObjective
@@ -147,50 +148,70 @@ class _Start:
     """Whether the forced fit was already continued from it (:func:`ev.forced_refine`)."""
 
 
+def _variant_starts(
+    problem: FitProblem,
+    start: Mapping[str, float],
+    events: ev.Events,
+    budget: Mapping[str, int],
+    seed: int,
+) -> tuple[list[tuple[float, np.ndarray]], list[tuple[float, np.ndarray]], int]:
+    """The starts of one variant of the events (a task of :func:`_starts`): short forced runs
+    from a Latin hypercube, best first, the best distinct ones continued until two agree;
+    (screened, continued, simulations)."""
+    obj = ev.forced_objective(problem, start, events, COARSE_DT_S)
+    screened = ev.forced_screen(obj, budget["screen_starts"], budget["screen_fevals"], seed)
+    # the best screened starts are continued before the runs are chosen: the screen's ranking
+    # is a poor guide to where a forced fit ends (different mechanics basins); once two
+    # continued starts agree on the best J, that basin is taken as found
+    chosen = _distinct([_Start(J, u, obj, events) for J, u in screened], budget["refined_starts"])
+    refined: list[tuple[float, np.ndarray]] = []
+    for i, s in enumerate(chosen):
+        refined.append(ev.forced_refine(obj, s.u, budget["forced_fevals"], seed + 31 * i))
+        J_best = min(J for J, _ in refined)
+        if sum(1 for J, _ in refined if J - J_best <= FORCED_AGREE_TOL) >= 2:
+            break
+    return screened, refined, obj.nfev
+
+
 def _starts(
     problem: FitProblem,
     start: Mapping[str, float],
-    variants: Sequence[ev.Events],
-    budget: Mapping[str, int],
-    seed: int,
-) -> list[_Start]:
-    """Starts of the runs, best first: short forced runs from a Latin hypercube for each
-    variant of the events; without events, a Latin-hypercube screen of the free-running J."""
+    prepared: Prepared,
+) -> tuple[list[_Start], int]:
+    """Starts of the runs, best first, and the simulations they cost: for each variant of the
+    events, :func:`_variant_starts` (started by :func:`prepare`)."""
     out: list[_Start] = []
-    for k, e in enumerate(variants):
+    nfev = 0
+    for e, task in zip(prepared.variants, prepared.variant_starts, strict=True):
+        screened, refined, n = task.result()
         obj = ev.forced_objective(problem, start, e, COARSE_DT_S)
-        screened = [
-            _Start(J, u, obj, e)
-            for J, u in ev.forced_screen(
-                obj, budget["screen_starts"], budget["screen_fevals"], seed + 1000 * k
-            )
-        ]
-        # the best screened starts are continued before the runs are chosen: the screen's
-        # ranking is a poor guide to where a forced fit ends (different mechanics basins);
-        # once two continued starts agree on the best J, that basin is taken as found
-        refined: list[float] = []
-        for i, s in enumerate(_distinct(screened, budget["refined_starts"])):
-            J, u = ev.forced_refine(obj, s.u, budget["forced_fevals"], seed + 1000 * k + 31 * i)
-            out.append(_Start(J, u, obj, e, refined=True))
-            refined.append(J)
-            if sum(1 for Jr in refined if Jr - min(refined) <= FORCED_AGREE_TOL) >= 2:
-                break
-        out.extend(screened)
+        out.extend(_Start(J, u, obj, e, refined=True) for J, u in refined)
+        out.extend(_Start(J, u, obj, e) for J, u in screened)
+        nfev += n
     out.sort(key=lambda s: s.J)
-    return out
+    return out, nfev
 
 
-def _free_starts(
+def _free_screen(
     problem: FitProblem, start: Mapping[str, float], budget: Mapping[str, int], seed: int
-) -> list[_Start]:
-    """Starts of the free-running runs: a Latin-hypercube screen of the free-running J at the
-    coarse step, best first."""
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """A Latin-hypercube screen of the free-running J at the coarse step (a task of
+    :func:`prepare`): (J, points, simulations)."""
     obj = ExactObjective(problem, start, dt=COARSE_DT_S)
     U = qmc.LatinHypercube(d=obj.dim, seed=np.random.default_rng(seed)).random(
         budget["free_screen"]
     )
-    J = np.array(obj.batch(U))
-    return [_Start(float(J[i]), U[i], obj, None) for i in np.argsort(J)]
+    return np.array(obj.batch(U)), U, obj.nfev
+
+
+def _free_starts(
+    problem: FitProblem, start: Mapping[str, float], prepared: Prepared
+) -> tuple[list[_Start], int]:
+    """Starts of the free-running runs (:func:`_free_screen`, started by :func:`prepare`),
+    best first, and the simulations of the screen."""
+    J, U, nfev = prepared.free_screen.result()
+    obj = ExactObjective(problem, start, dt=COARSE_DT_S)
+    return [_Start(float(J[i]), U[i], obj, None) for i in np.argsort(J)], nfev
 
 
 def _distinct(starts: Sequence[_Start], n: int, min_dist: float = 0.05) -> list[_Start]:
@@ -243,6 +264,52 @@ def one_run(
     return RunResult(J, values, J0, nfev, time.perf_counter() - t0, stages)
 
 
+@dataclass
+class Prepared:
+    """What the search computes before its start is known (:func:`prepare`)."""
+
+    events: ev.Events
+    variants: list[ev.Events]
+    """The events read off the reel, and without a last stop (it may be the end stop)."""
+    variant_starts: list[Started]
+    """:func:`_variant_starts` of each variant."""
+    free_screen: Started
+    """:func:`_free_screen`."""
+    seed: int
+    budget: dict[str, int]
+
+
+def prepare(
+    problem: FitProblem,
+    seed: int,
+    budget: Mapping[str, int] | None = None,
+    tasks: Tasks | None = None,
+) -> Prepared:
+    """Start the parts of :func:`search` that do not depend on its start, so that in a pool
+    they run while the start is still being found (the multiple shooting): the forced starts
+    of each variant of the events, and the screen of the free-running J. Neither depends on
+    the start: every free parameter but the thresholds is searched, a forced run's tip follows
+    its schedule whatever the thresholds say, and the offsets and flow gain are profiled."""
+    tasks = tasks or Tasks()
+    budget = {**DEFAULT_BUDGET, **(budget or {})}
+    events = ev.find_events(problem)
+    variants = [events] if ev.GO in events.kinds else []
+    if len(events) > 1 and events.kinds[-1] == ev.STOP:
+        variants.append(events.without_last())  # a last stop may be the end stop (Lmax)
+    base = problem.start_values()
+    return Prepared(
+        events=events,
+        variants=variants,
+        variant_starts=[
+            tasks.start(_variant_starts, problem, base, e, budget, seed + 1000 * k)
+            for k, e in enumerate(variants)
+        ],
+        free_screen=tasks.start(_free_screen, problem, base, budget, seed + 4241),
+        seed=seed,
+        budget=budget,
+    )
+
+
 def search(
     problem: FitProblem,
     start: Mapping[str, float],
@@ -252,25 +319,29 @@ def search(
     budget: Mapping[str, int] | None = None,
     proposals: Sequence[Mapping[str, float]] = (),
     progress: Progress | None = None,
+    tasks: Tasks | None = None,
+    prepared: Prepared | None = None,
 ) -> SearchResult:
     """Forced runs from the ``n_runs`` best distinct starts (:func:`_starts`), one more while
     fewer than two agree (up to twice as many), and :data:`N_FREE_RUNS` free-running runs
     (:func:`_free_starts`); the best point of any run, or of the ``proposals`` (e.g. a
     multiple-shooting fit), finished by :func:`unseen_search` and a last local search. Without
-    starts of growth in the data, ``n_runs`` free-running runs only."""
+    starts of growth in the data, ``n_runs`` free-running runs only. ``tasks``: where the
+    independent runs and forced starts run (default: one after the other, here); the result
+    is the same. ``prepared``: :func:`prepare` called earlier with the same ``seed``,
+    ``budget`` and ``tasks`` (default: now)."""
     t0 = time.perf_counter()
-    budget = {**DEFAULT_BUDGET, **(budget or {})}
-    events = ev.find_events(problem)
-    variants = [events] if ev.GO in events.kinds else []
-    if len(events) > 1 and events.kinds[-1] == ev.STOP:
-        variants.append(events.without_last())  # a last stop may be the end stop (Lmax)
+    tasks = tasks or Tasks()
+    if prepared is None:
+        prepared = prepare(problem, seed, budget, tasks)
+    budget, seed, events = prepared.budget, prepared.seed, prepared.events
+    variants = prepared.variants
     if progress:
         progress(
             f"switching events read off the reel: {len(events)} "
             f"({sum(k == ev.GO for k in events.kinds)} starts of growth)"
         )
-    starts = _starts(problem, start, variants, budget, seed)
-    nfev = sum(o.nfev for o in {id(s.obj): s.obj for s in starts}.values())
+    starts, nfev = _starts(problem, start, prepared)
     if progress and starts:
         progress(
             f"{len(starts)} short forced runs: best J "
@@ -279,31 +350,50 @@ def search(
         )
     runs: list[RunResult] = []
 
-    def run(s: _Start) -> None:
+    def record(batch: Sequence[_Start], results: Sequence[RunResult]) -> None:
         nonlocal nfev
-        r = one_run(problem, start, s, budget, seed + 7919 * (len(runs) + 1))
-        runs.append(r)
-        nfev += r.nfev
-        if progress:
-            progress(
-                f"run {len(runs)} ({'forced' if s.events is not None else 'free-running'}): "
-                + " → ".join(f"{name} J {J:.4g}" for name, J in r.stages.items())
-                + f" ({r.nfev} simulations, {r.wall_time_s:.1f} s)"
-            )
+        for s, r in zip(batch, results, strict=False):
+            runs.append(r)
+            nfev += r.nfev
+            if progress:
+                progress(
+                    f"run {len(runs)} ({'forced' if s.events is not None else 'free-running'}): "
+                    + " → ".join(f"{name} J {J:.4g}" for name, J in r.stages.items())
+                    + f" ({r.nfev} simulations, {r.wall_time_s:.1f} s)"
+                )
 
-    for s in _distinct(starts, 2 * n_runs):
-        if len(runs) >= n_runs and _n_agree(runs, min(r.J for r in runs)) >= 2:
-            break
-        run(s)
-    free = _free_starts(problem, start, budget, seed + 4241)
-    nfev += free[0].obj.nfev  # the screen's simulations (points that break the gap are not run)
+    def enough(done: Sequence[RunResult]) -> bool:
+        return len(done) >= n_runs and _n_agree(done, min(r.J for r in done)) >= 2
+
+    forced = _distinct(starts, 2 * n_runs)
+    record(
+        forced,
+        tasks.until(
+            one_run,
+            [(problem, start, s, budget, seed + 7919 * (i + 1)) for i, s in enumerate(forced)],
+            enough,
+            first=n_runs,
+        ),
+    )
+    free, n_free = _free_starts(problem, start, prepared)
+    nfev += n_free  # the screen's simulations (points that break the gap are not run)
     if progress:
         progress(
             f"{len(free)} free-running points screened: best J "
             + ", ".join(f"{s.J:.4g}" for s in free[:4])
         )
-    for s in _distinct(free, N_FREE_RUNS if variants else n_runs, FREE_MIN_DIST):
-        run(s)
+    free_runs = _distinct(free, N_FREE_RUNS if variants else n_runs, FREE_MIN_DIST)
+    n0 = len(runs)
+    record(
+        free_runs,
+        tasks.map(
+            one_run,
+            [
+                (problem, start, s, budget, seed + 7919 * (n0 + i + 1))
+                for i, s in enumerate(free_runs)
+            ],
+        ),
+    )
     # the best point of any run or proposal: what a forced run does not see searched again,
     # at the fit's step, then the last local search
     fine = ExactObjective(problem, start)

@@ -71,7 +71,7 @@ def saved_or_new_fit(
 ) -> tuple[FitResult, Path]:
     """The saved fit of the trial in ``folder`` when it matches the data, model and bounds;
     else a new fit, saved there first."""
-    from etid.fitting.batch import fit_and_save, fit_path
+    from etid.fitting.batch import fit_and_save, fit_path, single_fit_jobs
 
     path = fit_path(trial.id, folder)
     compartments = 1 if args.model == "one" else 2
@@ -82,13 +82,15 @@ def saved_or_new_fit(
         say(f"{path}: fitted to other data, model or bounds: fitting first")
     else:
         say(f"no saved fit at {path}: fitting first")
+    options = _fit_options(args)
     fit, path, _ = fit_and_save(
         trial,
-        _fit_options(args),
+        options,
         out_dir=folder,
         force=True,
         data_dir=args.data_dir,
         verbose=not args.json,  # --json: stdout holds the JSON only
+        jobs=single_fit_jobs(args.jobs, options),
     )
     return fit, path
 
