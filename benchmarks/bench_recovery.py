@@ -288,7 +288,8 @@ def main(argv: list[str] | None = None) -> int:
                 "stem": str(stem),
                 "bounds": args.bounds,
                 "tag": args.tag,
-                "extra": list(args.fit_args),
+                # trials in parallel: each fit in its own process (else on every core)
+                "extra": list(args.fit_args) + (["--jobs", "1"] if args.jobs > 1 else []),
                 "friction": spec.friction,
                 "bursts": bursts,
                 "duration_s": round(spec.duration_s, 2),
