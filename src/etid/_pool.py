@@ -84,8 +84,10 @@ class Tasks:
     over, and meanwhile this process goes on.
     """
 
-    def __init__(self, pool: ProcessPoolExecutor | None = None) -> None:
+    def __init__(self, pool: ProcessPoolExecutor | None = None, workers: int = 1) -> None:
         self.pool = pool
+        self.workers = workers if pool is not None else 1
+        """Worker processes of the pool (1: none, here)."""
 
     @property
     def serial(self) -> bool:
@@ -159,7 +161,7 @@ def tasks(jobs: int) -> Iterator[Tasks]:
         yield Tasks()
         return
     with process_pool(jobs, one_numba_thread) as pool:
-        yield Tasks(pool)
+        yield Tasks(pool, jobs)
 
 
 Started = Future[R] | Deferred[R]

@@ -162,6 +162,11 @@ def run_fit(problem: FitProblem, progress: Progress = _quiet, tasks: Tasks | Non
     prepared = None
     if opt.search == "global":  # what the global search can do before its start is known
         prepared = optimum.prepare(problem, int(rng.integers(1 << 31)), tasks=tasks)
+    if not tasks.serial:
+        progress(
+            f"multiple shooting from {len(starts)} starts in {tasks.workers} worker processes"
+            + (", the search's forced starts and screen beside it" if prepared else "")
+        )
     solved = [t.result() for t in started]
     start_recs: list[StartRecord] = []
     stage1: list[tuple[float, dict[str, float], StageResult]] = []
