@@ -148,9 +148,10 @@ class Deferred(Generic[R]):
         return not self.value
 
 
-def default_jobs(limit: int) -> int:
-    """One worker per core, at most ``limit``."""
-    return max(1, min(limit, os.cpu_count() or 1))
+def default_jobs(limit: int, jobs: int | None = None) -> int:
+    """Workers for at most ``limit`` tasks at a time: ``jobs``, else one per core; never more
+    than ``limit``, at least one."""
+    return max(1, min(jobs or (os.cpu_count() or 1), limit))
 
 
 @contextmanager

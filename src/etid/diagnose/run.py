@@ -15,7 +15,6 @@
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -29,7 +28,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from etid._io import code_version
-from etid._pool import one_numba_thread, process_pool
+from etid._pool import default_jobs, one_numba_thread, process_pool
 from etid.constants import DEMO_TRIAL, KIND_EVERSION, PA_PER_PSI
 from etid.data import Trial, find_bursts, threshold_estimates
 from etid.diagnose.effects import LIBRARY
@@ -439,7 +438,7 @@ def diagnose(
     current, spec = base_fit, spec0
     rounds: list[list[Score]] = []
     selected: list[dict[str, Any]] = []
-    n_jobs = settings.jobs or min(2, os.cpu_count() or 1)
+    n_jobs = settings.jobs or default_jobs(2)
     workers = process_pool(n_jobs, one_numba_thread) if n_jobs > 1 else nullcontext(None)
     sib_problem = (
         problem_for(sibling, settings) if sibling is not None and settings.transfer else None

@@ -18,7 +18,6 @@ their tracebacks and raises :class:`BatchInterrupted` with the rows of what was 
 from __future__ import annotations
 
 import logging
-import os
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, as_completed
@@ -29,7 +28,7 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from etid._io import check_writable, code_version, read_json
-from etid._pool import process_pool
+from etid._pool import default_jobs, process_pool
 from etid.constants import KIND_EVERSION
 from etid.errors import EtidError
 from etid.fitting.options import FitOptions
@@ -65,8 +64,6 @@ def single_fit_jobs(jobs: int | None, options: FitOptions) -> int:
     identification): ``jobs``, else one per core (at most :data:`SINGLE_FIT_MAX_JOBS`) for
     the full budget and none for a quick look (its few seconds of work would not pay for
     starting them)."""
-    from etid._pool import default_jobs
-
     if jobs is not None:
         return jobs
     return 1 if options.is_quick else default_jobs(SINGLE_FIT_MAX_JOBS)
@@ -303,7 +300,7 @@ def run_tasks(
         if scheduler:
             _run_dask(tasks, worker, scheduler, collect, rows, names)
         else:
-            n = jobs or max(1, min(len(tasks), os.cpu_count() or 1))
+            n = jobs or default_jobs(len(tasks))
             with process_pool(n, _worker_setup) as pool:
                 futures: dict[Future, str] = {
                     pool.submit(worker, *args): name for name, args in tasks

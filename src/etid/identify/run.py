@@ -18,7 +18,6 @@ Steps:
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import as_completed
@@ -31,7 +30,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from etid._io import code_version
-from etid._pool import one_numba_thread, process_pool
+from etid._pool import default_jobs, one_numba_thread, process_pool
 from etid.errors import EtidError
 from etid.fitting.problem import FitProblem, problem_from_result
 from etid.fitting.result import FitResult
@@ -350,7 +349,7 @@ def _check_smooth(
 
 def n_workers_used(jobs: int | None, scheduler: str | None, n: int) -> bool:
     """Whether profiles run in other processes (their CPU time is then added)."""
-    return bool(scheduler) or max(1, min(jobs or (os.cpu_count() or 1), n)) > 1
+    return bool(scheduler) or default_jobs(n, jobs) > 1
 
 
 def restart_tolerance(thr: noise.Thresholds) -> float:
@@ -384,7 +383,7 @@ def _run_profiles(
         unit="profile",
         disable=not progress,
     ) as bar:
-        n_jobs = max(1, min(jobs or (os.cpu_count() or 1), len(tasks))) if tasks else 1
+        n_jobs = default_jobs(len(tasks), jobs)
         if scheduler and tasks:
             from dask.distributed import Client
             from dask.distributed import as_completed as dask_completed
