@@ -80,8 +80,12 @@ def _optimum(problem: ToyProblem) -> tuple[dict[str, float], float]:
     return m.values, m.chi2
 
 
-def test_linear_profile_interval_is_the_analytic_one() -> None:
-    problem = ToyProblem("linear")
+@pytest.mark.parametrize("sigma", [0.05, 1e-4])
+def test_linear_profile_interval_is_the_analytic_one(sigma: float) -> None:
+    """Also for a parameter known to far less than the smallest step as a fraction of its
+    bounds (σ = 1e-4: a standard error of 0.02 % of the range, like a pressure threshold's
+    few pascals in 55 kPa): the steps follow the standard error, not the range."""
+    problem = ToyProblem("linear", sigma=sigma)
     values, chi2 = _optimum(problem)
     x = problem.t
     A = np.column_stack([x, x**2]) / problem.sigma["pressure"]
@@ -97,6 +101,8 @@ def test_linear_profile_interval_is_the_analytic_one() -> None:
     assert hi == pytest.approx(theta[0] + half, abs=0.05 * se[0])
     assert rec.verdict == prof.IDENTIFIABLE
     assert not rec.jagged
+    inside = [v for v in rec.values if lo < v < hi]
+    assert len(inside) >= 3  # the interval is read off points around it, not one step away
     # the simultaneous interval (2 parameters) is wider by sqrt(chi2_2 / chi2_1)
     slo, shi = rec.ci["simultaneous"]
     assert (shi - slo) / (hi - lo) == pytest.approx(
@@ -159,8 +165,14 @@ def test_interval_interpolates_the_crossing_and_flags_a_jagged_profile() -> None
     c = thr.pointwise
     rec = prof.analyse(_record([1, 2, 3, 4, 5], [4 * c, c / 2, 0, c / 2, 4 * c]), thr, 0.0)
     lo, hi = rec.ci["pointwise"]
-    assert lo == pytest.approx(2 - 0.5 / 3.5) and hi == pytest.approx(4 + 0.5 / 3.5)
+    f = (1 - math.sqrt(0.5)) / (2 - math.sqrt(0.5))  # linear in √Δχ² between the two points
+    assert lo == pytest.approx(2 - f) and hi == pytest.approx(4 + f)
     assert not rec.jagged
+    # a parabola sampled coarsely: the ends are exact however far the points around them lie
+    x = np.array([0.0, 2.6, 3.0, 3.2, 6.0])
+    par = prof.analyse(_record(x, ((x - 3.0) / 0.25) ** 2), thr, 0.0)
+    half = 0.25 * math.sqrt(c)
+    assert par.ci["pointwise"] == pytest.approx([3.0 - half, 3.0 + half])
     jag = prof.analyse(_record([1, 2, 3, 4, 5, 6], [9, 3, 0, 2, 1, 9]), thr, 0.0)
     assert jag.jagged and jag.max_drop == pytest.approx(1.0)
     # the corrected interval widens with τ

@@ -232,6 +232,7 @@ def add_parser(subparsers: Any, figures: ModuleType | None = None) -> argparse.A
         add_command,
         add_data_dir,
         add_json,
+        positive_float,
         positive_int,
         scheduler_address,
     )
@@ -273,7 +274,12 @@ def add_parser(subparsers: Any, figures: ModuleType | None = None) -> argparse.A
         "--pair", action="store_true", help="also the 2-D profile of the most correlated pair"
     )
     s.add_argument("--points", type=positive_int, help="profile points per side (default 14)")
-    s.add_argument("--dt", type=float, help="exact simulator step, s (default: the fit's)")
+    s.add_argument(
+        "--dt",
+        type=positive_float,
+        metavar="S",
+        help="exact simulator step, s (default 5e-05; with --fast: the fit's)",
+    )
     s.add_argument("--sensitivity", action="store_true", help="global sensitivity analysis (SALib)")
     s.add_argument(
         "--method", choices=("sobol", "morris"), default="sobol", help="sensitivity method"

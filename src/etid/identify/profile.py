@@ -49,6 +49,11 @@ class ProfileOptions:
     min_step_fraction: float = 0.002
     max_step_fraction: float = 0.25
     """Step limits as fractions of the bound range (in z)."""
+    min_step_se: float = 0.05
+    """The smallest step is also at most this many local standard errors (in z): a
+    threshold known to a few pascals in a range of 55 kPa would otherwise be stepped by
+    110 Pa, one point past the threshold on each side and an interval read off a straight
+    line through a parabola."""
     rounds: int = 1
     trf_nfev: int = 10
     nm_maxfev: int = 300
@@ -104,13 +109,17 @@ def _side(
     h0: float,
     thr: Thresholds,
     opts: ProfileOptions,
+    se_z: float | None = None,
 ) -> tuple[list[tuple[float, float, dict, bool]], int]:
-    """Points (value, χ², values, ordered) going one way from the optimum."""
+    """Points (value, χ², values, ordered) going one way from the optimum; ``se_z``: the
+    local standard error in z (it bounds the smallest step, :attr:`ProfileOptions.min_step_se`)."""
     p = lik.problem
     zlo, zhi = p.z_bounds([name])
     zlo, zhi = float(zlo[0]), float(zhi[0])
     span = zhi - zlo
     h_min, h_max = opts.min_step_fraction * span, opts.max_step_fraction * span
+    if se_z is not None and np.isfinite(se_z) and se_z > 0:
+        h_min = min(h_min, opts.min_step_se * se_z)
     h = float(np.clip(h0, h_min, h_max))
     z = float(p.to_z(name, optimum[name]))
     others = lik.estimated
@@ -174,7 +183,7 @@ def profile(
     pts = [(float(optimum[name]), float(chi2_opt), dict(optimum), lik.ordered(optimum))]
     nfev = 0
     for direction in (-1, 1):
-        side, n = _side(lik, name, optimum, chi2_opt, direction, h0, thr, opts)
+        side, n = _side(lik, name, optimum, chi2_opt, direction, h0, thr, opts, se_z)
         pts += side
         nfev += n
     pts.sort(key=lambda x: x[0])
@@ -197,15 +206,18 @@ def profile(
 
 # ---- analysis --------------------------------------------------------------------------------
 def _crossing(x: np.ndarray, d: np.ndarray, i0: int, step: int, level: float) -> float | None:
-    """Walk from index i0 by ``step``; the interpolated x where d first exceeds ``level``
-    (None when it never does before the end)."""
+    """Walk from index i0 by ``step``; the x where d first exceeds ``level`` (None when it
+    never does before the end), interpolated linearly in √Δχ²: exact for a parabola, whatever
+    the spacing of the two points around the crossing (a straight line through Δχ² itself
+    puts the end too close to the optimum by up to a factor √(Δχ²ⱼ/level))."""
     i = i0
     while 0 <= i + step < len(x):
         j = i + step
         if d[j] > level:
-            if d[j] == d[i]:
+            si, sj = math.sqrt(max(float(d[i]), 0.0)), math.sqrt(float(d[j]))
+            if sj == si:
                 return float(x[j])
-            f = (level - d[i]) / (d[j] - d[i])
+            f = (math.sqrt(level) - si) / (sj - si)
             return float(x[i] + np.clip(f, 0.0, 1.0) * (x[j] - x[i]))
         i = j
     return None

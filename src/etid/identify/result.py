@@ -24,6 +24,10 @@ SCHEMA = "etid.identify"
 SCHEMA_VERSION = 1
 
 
+DT_IDENTIFY_S = 5e-5
+"""The identification's exact-simulator step [s] (:attr:`IdentifyOptions.dt_exact_s`)."""
+
+
 @dataclass(frozen=True)
 class IdentifyOptions:
     """What an identification ran with (its digest decides when a profile is reused)."""
@@ -36,12 +40,19 @@ class IdentifyOptions:
     """Rounds (least squares + Nelder–Mead) refining the fit's optimum on the likelihood."""
     max_points: int = 14
     first_step_se: float = 0.5
+    min_step_se: float = 0.05
+    """The smallest profile step, in local standard errors (see
+    :attr:`etid.identify.profile.ProfileOptions.min_step_se`)."""
     rounds: int = 1
     trf_nfev: int = 10
     nm_maxfev: int = 300
-    dt_exact_s: float | None = None
-    """The exact simulator's step for the identification (default: the fit's); a finer step
-    removes the discretisation error of the fit's simulator from the intervals."""
+    dt_exact_s: float | None = DT_IDENTIFY_S
+    """The exact simulator's step for the identification (None: the fit's). The default,
+    finer than the fits' 0.25 ms, makes a threshold's switching grid five times finer: at the
+    fits' step a pressure threshold moved by 1 Pa moves a switch by one step, and the χ² jumps
+    by about the pointwise threshold, so the profiles of the thresholds are jagged at the scale
+    of their own intervals (``benchmarks/results/identify_minstep.txt`` against
+    ``identify_minstep_dt5.txt``)."""
     follow_simultaneous: bool = True
     """Follow each side past the simultaneous threshold (else stop past the pointwise one;
     the simultaneous interval's ends are then open where it was not reached)."""
@@ -55,6 +66,7 @@ class IdentifyOptions:
         return ProfileOptions(
             max_points=self.max_points,
             first_step_se=self.first_step_se,
+            min_step_se=self.min_step_se,
             rounds=self.rounds,
             trf_nfev=self.trf_nfev,
             nm_maxfev=self.nm_maxfev,
@@ -73,8 +85,10 @@ class IdentifyOptions:
 
     @classmethod
     def quick(cls, **kw: Any) -> IdentifyOptions:
-        """A quick look (``--fast``, ``$ETID_FAST``): few points, short inner optimisations."""
+        """A quick look (``--fast``, ``$ETID_FAST``): few points, short inner optimisations, at
+        the fit's step."""
         base = dict(
+            dt_exact_s=None,
             refine_rounds=1,
             max_points=4,
             trf_nfev=8,
