@@ -74,3 +74,12 @@ def test_identify_bad_parameter_is_one_line(
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "Kdrg" in err[0] and "expected" in err[0]
+
+
+@pytest.mark.parametrize("step", ["0", "-5e-5", "nan", "fast"])
+def test_identify_bad_step_is_one_line(
+    demo_fit: Path, capsys: pytest.CaptureFixture[str], step: str
+) -> None:
+    assert main(["identify", "--trial", "demo", "--dir", str(demo_fit), f"--dt={step}"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--dt" in err[0] and step in err[0] and "expected" in err[0]

@@ -10,7 +10,8 @@ time, in the problem's O(1) variables z.
 The minimiser is SciPy's ``least_squares`` (trust-region reflective, with the bounds) on that
 residual vector, with a central-difference Jacobian whose step adapts per variable
 (:data:`JACOBIAN_KAPPA`), followed by Nelder–Mead: the exact simulator switches modes on a
-0.25 ms grid, so its residuals are piecewise smooth with small jumps, and its basins are
+fixed grid (0.05 ms by default in the identification, 0.25 ms in the fits), so its residuals
+are piecewise smooth with small jumps, and its basins are
 narrow (a few pascals of a threshold) and strongly correlated.
 """
 
@@ -29,7 +30,7 @@ JACOBIAN_FIRST_STEP_Z = 1e-3
 """First central-difference step of the inner optimiser's Jacobian in the O(1) variables z."""
 JACOBIAN_KAPPA = 3.0
 """Later steps: κ/‖∂r/∂z_i‖, a change of the residual vector by κ noise levels: large enough
-to step over the 0.25 ms switching grid's jumps, small enough to stay in the basin (the
+to step over the switching grid's jumps, small enough to stay in the basin (the
 stop threshold moves the χ² by 10³ for 20 Pa on a start-stop trial)."""
 GAP_PENALTY_SCALE_PA = 10.0
 """A break-away threshold 10 Pa inside the fit's minimum gap above the stop threshold costs as

@@ -4,14 +4,15 @@ From the optimum the parameter steps outwards, both ways, in its O(1) variable z
 point is warm-started from its neighbour's optimum (extrapolated along the path of the last
 two points) and re-optimised by :meth:`etid.identify.likelihood.Likelihood.minimise`. The step
 adapts: halved when Δχ² between neighbours rises by more than half the pointwise threshold,
-doubled when it rises by less than a tenth. A side stops one point past the simultaneous
-threshold, at a bound, or after ``max_points``.
+doubled when it rises by less than a tenth, between 0.2 % of the bound range (or
+:attr:`ProfileOptions.min_step_se` local standard errors, when smaller) and a quarter of it.
+A side stops one point past the simultaneous threshold, at a bound, or after ``max_points``.
 
 From a profile (:func:`analyse`): the 95 % intervals (pointwise and simultaneous, naive and
-corrected, :mod:`etid.identify.noise`), by linear interpolation at the first crossing on each
-side (an open end is None); jaggedness (a drop of Δχ² going outwards by more than a tenth of
-the pointwise threshold: the hybrid model's switching, or an optimiser that lost the branch);
-and the verdict (:func:`verdict`).
+corrected, :mod:`etid.identify.noise`), by linear interpolation of √Δχ² at the first
+crossing on each side (an open end is None); jaggedness (a drop of Δχ² going outwards by more
+than a tenth of the pointwise threshold: the hybrid model's switching, or an optimiser that
+lost the branch); and the verdict (:func:`verdict`).
 """
 
 from __future__ import annotations

@@ -45,7 +45,8 @@ LIKELIHOOD = (
     "Gaussian, per-signal noise level sigma (maximum likelihood: the residual RMS at the "
     "optimum), samples independent (corrected by the effective sample size); the measured "
     "signals only (pressure, flow, reel length: the reel speed is the length's derivative); "
-    "offsets and flow gain profiled out in closed form; exact simulator at the fit's step"
+    "offsets and flow gain profiled out in closed form; exact simulator at the "
+    "identification's step (options.dt_exact_s; None: the fit's)"
 )
 
 
