@@ -398,7 +398,13 @@ def main() -> None:
     else:
         df = pd.DataFrame(rows)
     if df.empty:
-        df = pd.DataFrame(columns=["setting", "trial", "parameter", "verdict", "covered"])
+        df = pd.DataFrame(  # no trial identified (e.g. --n 0 for the --data trial only)
+            columns=[
+                *("setting", "trial", "parameter", "verdict", "covered", "covered_naive"),
+                *("tau", "restarts", "delta_truth", "delta_chi2_truth", "simultaneous"),
+                *("jagged", "wall_s", "cpu_s"),
+            ]
+        )
     long = df[df["setting"] == main_setting]
     ident = long[long["verdict"] == "identifiable"]
     cov = ident["covered"].mean() if len(ident) else float("nan")
