@@ -113,13 +113,14 @@ def _side(
     se_z: float | None = None,
 ) -> tuple[list[tuple[float, float, dict, bool]], int]:
     """Points (value, χ², values, ordered) going one way from the optimum; ``se_z``: the
-    local standard error in z (it bounds the smallest step, :attr:`ProfileOptions.min_step_se`)."""
+    local standard error in z, positive and finite, or None (it bounds the smallest step,
+    :attr:`ProfileOptions.min_step_se`)."""
     p = lik.problem
     zlo, zhi = p.z_bounds([name])
     zlo, zhi = float(zlo[0]), float(zhi[0])
     span = zhi - zlo
     h_min, h_max = opts.min_step_fraction * span, opts.max_step_fraction * span
-    if se_z is not None and np.isfinite(se_z) and se_z > 0:
+    if se_z is not None:
         h_min = min(h_min, opts.min_step_se * se_z)
     h = float(np.clip(h0, h_min, h_max))
     z = float(p.to_z(name, optimum[name]))
@@ -180,7 +181,9 @@ def profile(
     lik = Likelihood(problem, held=(name,))
     zlo, zhi = problem.z_bounds([name])
     span = float(zhi[0] - zlo[0])
-    h0 = opts.first_step_se * se_z if se_z and np.isfinite(se_z) else 0.05 * span
+    if not (se_z is not None and np.isfinite(se_z) and se_z > 0):
+        se_z = None  # no usable local standard error: steps from the bound range alone
+    h0 = opts.first_step_se * se_z if se_z is not None else 0.05 * span
     pts = [(float(optimum[name]), float(chi2_opt), dict(optimum), lik.ordered(optimum))]
     nfev = 0
     for direction in (-1, 1):

@@ -38,14 +38,13 @@ class IdentifyOptions:
     """Also profile the nuisance parameters."""
     refine_rounds: int = 4
     """Rounds (least squares + Nelder–Mead) refining the fit's optimum on the likelihood."""
-    max_points: int = 14
-    first_step_se: float = 0.5
-    min_step_se: float = 0.05
-    """The smallest profile step, in local standard errors (see
-    :attr:`etid.identify.profile.ProfileOptions.min_step_se`)."""
-    rounds: int = 1
-    trf_nfev: int = 10
-    nm_maxfev: int = 300
+    # how each profile is followed: ProfileOptions' defaults (see etid.identify.profile)
+    max_points: int = ProfileOptions.max_points
+    first_step_se: float = ProfileOptions.first_step_se
+    min_step_se: float = ProfileOptions.min_step_se
+    rounds: int = ProfileOptions.rounds
+    trf_nfev: int = ProfileOptions.trf_nfev
+    nm_maxfev: int = ProfileOptions.nm_maxfev
     dt_exact_s: float | None = DT_IDENTIFY_S
     """The exact simulator's step for the identification (None: the fit's). The default,
     finer than the fits' 0.25 ms, makes a threshold's switching grid five times finer: at the
@@ -53,7 +52,7 @@ class IdentifyOptions:
     by about the pointwise threshold, so the profiles of the thresholds are jagged at the scale
     of their own intervals (``benchmarks/results/identify_minstep.txt`` against
     ``identify_minstep_dt5.txt``)."""
-    follow_simultaneous: bool = True
+    follow_simultaneous: bool = ProfileOptions.follow_simultaneous
     """Follow each side past the simultaneous threshold (else stop past the pointwise one;
     the simultaneous interval's ends are then open where it was not reached)."""
     smooth_check: bool = True
