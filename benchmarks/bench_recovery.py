@@ -129,6 +129,7 @@ def fit_one(job: dict) -> dict:
     """Fit one written trial through the CLI and score it against its truth."""
     from etid import cli
     from etid.data import read_recording
+    from etid.fitting import optimum
     from etid.fitting.options import FitOptions
     from etid.fitting.result import FitResult
     from etid.fitting.truth import truth_scores
@@ -201,6 +202,8 @@ def fit_one(job: dict) -> dict:
     row["n_agree"] = "" if opt is None else f"{opt.n_agree}/{opt.n_runs}"
     ratios = getattr(opt, "noise_ratio", None) or {}
     row["max_noise_ratio"] = max(ratios.values()) if ratios else np.nan
+    gap = None if opt is None else optimum.forced_gap(opt)
+    row["forced_gap"] = np.nan if gap is None else gap
     for n in res.free:
         tv = ps[n]
         row[f"relerr_{n}"] = (res.parameters[n] - tv) / tv if tv else np.nan

@@ -13,7 +13,7 @@ from etid.fitting.problem import FitProblem, base_parameter_set
 from etid.model import exact
 from etid.model.options import preset
 from etid.parameter_sets import parameter_set
-from etid.synthetic import SyntheticSpec, truth_values, write_trial
+from etid.synthetic import NoiseSpec, SyntheticSpec, truth_values, write_trial
 
 T_START = -0.08
 HOUSING_TRUTH = {  # two compartments, housing split: nine switching events in 4 s
@@ -92,3 +92,75 @@ def test_forced_objective_at_the_true_schedule_scores_the_free_run(synthetic):
     J_late = ExactObjective(problem, truth, names=[], schedule=Schedule(times + 0.02))(np.zeros(0))
     assert J_forced == pytest.approx(J_free, abs=1e-9)
     assert J_late > J_free + 0.05
+
+
+BRIEF_TRUTH = {  # two compartments, housing split, lo friction: brief stops, then the end stop
+    "Psource": 130.85e3,
+    "Rsource": 1.024e8,
+    "ET_Res_ratio": 0.421,
+    "Kdrag": 2.076,
+    "K2drag": 1.361,
+    "PBA_static": 117.47e3,
+    "PHalt_dyn": 115.99e3,
+    "threshold_taper": 2232.0,
+    "Tau_coulomb": 2.69e-3,
+    "Lmax": 0.6885,
+}
+
+
+@pytest.fixture(scope="module")
+def brief(tmp_path_factory):
+    """(problem, truth values, true switching times [s]) of a trial whose stops last 20–40 ms
+    while the reel keeps paying out: the recovery benchmark's trial 19 (Table 1 bounds), its
+    truth, noise and seed, cut to 4 s."""
+    mo = preset("evtmod", compartments=2, split="housing")
+    truth = parameter_set("demo").with_values(name="truth", **BRIEF_TRUTH)
+    nuisance = {"flow_gain": 0.092, "P_offset": -94.0, "L_offset": -0.08, "t_start": -0.26}
+    noise = NoiseSpec(pressure_Pa=69.0, flow_lpm=0.004, length_mm=0.28, corr_time_s=0.076)
+    spec = SyntheticSpec(truth, mo, duration_s=4.0, seed=947589402, nuisance=nuisance, noise=noise)
+    files = write_trial(spec, tmp_path_factory.mktemp("brief") / "syn")
+    trial = read_recording(files.csv, rig=files.rig)
+    problem = FitProblem(trial, FitOptions(), mo, base_parameter_set(trial, mo))
+    dt = problem.options.dt_exact_s
+    n = problem.n_steps(-0.26)
+    rows = exact.run(truth.model_vector(), mo, dt, n, np.arange(n))
+    growing = rows[:, exact.C_MODE] < 2
+    switches = np.flatnonzero(np.diff(growing.astype(int))) + 1
+    return problem, truth_values(files.truth), switches * dt - 0.26
+
+
+def _nearest_error(times: np.ndarray, kinds: tuple[str, ...], t: float, kind: str) -> float:
+    same = np.array([k == kind for k in kinds])
+    return float(np.min(np.abs(times[same] - t))) if same.any() else np.inf
+
+
+def test_brief_stops_dated_off_the_speed_dips(brief):
+    """The reading misses or misdates stops that never bring the reel to rest; the variant
+    with the speed's dips dates every brief stop and its restart within about a sample (25 ms;
+    samples are 16–24 ms apart), and a forced run at its times scores the
+    truth better than one at the times read."""
+    problem, truth, true_times = brief
+    kinds = tuple(ev.GO if m % 2 == 0 else ev.STOP for m in range(len(true_times)))
+    assert len(true_times) >= 9 and np.max(np.diff(true_times)[1::2]) < 0.07  # brief stops
+    # the brief stops: not the first start of growth (out of rest, read late as always and
+    # refined within GO_HALF_WIDTH_S) nor the last stop and restart (the end stop's)
+    brief_ones = list(zip(true_times, kinds, strict=True))[1:-2]
+    read = ev.find_events(problem)
+    err_read = [_nearest_error(read.times, read.kinds, t, k) for t, k in brief_ones]
+    assert max(err_read) > 0.1  # what the reading alone gets wrong: the first stops
+    found = ev.with_brief_stops(problem, read)
+    assert found is not None
+    assert found.kinds == tuple(ev.GO if m % 2 == 0 else ev.STOP for m in range(len(found)))
+    err = [_nearest_error(found.times, found.kinds, t, k) for t, k in brief_ones]
+    assert max(err) < 0.025, err
+    J = {
+        name: (obj := ev.forced_objective(problem, truth, e, 5e-4))(obj.z_of(truth))
+        for name, e in (("read", read), ("brief", found))
+    }
+    assert J["brief"] < J["read"] - 1.0, J
+
+
+def test_no_brief_stops_where_the_tip_comes_to_rest(synthetic):
+    """Stops long enough to bring the reel to rest are read as they are: no variant."""
+    problem, _, _ = synthetic
+    assert ev.with_brief_stops(problem, ev.find_events(problem)) is None

@@ -76,3 +76,19 @@ def test_verdict_says_when_the_last_search_beat_every_run():
     text = optimum.verdict_text(res, {})
     assert text.startswith("optimum NOT confirmed: 0 of 2")
     assert "went 1 lower" in text
+
+
+def test_verdict_names_a_forced_run_far_below_the_optimum():
+    """Runs whose forced stage fitted the data's switching much better than the optimum
+    reproduces it: the verdict says so (whether or not the runs agree); a forced J near the
+    optimum's, or no forced run, says nothing."""
+    res = _result([-20.0, -20.0 + 0.5 * optimum.AGREE_TOL])
+    assert optimum.forced_gap(res) is None
+    res.runs[1].stages["forced"] = -20.0 - 2.0 * optimum.FORCED_GAP_NAMED
+    assert optimum.forced_gap(res) == pytest.approx(2.0 * optimum.FORCED_GAP_NAMED)
+    text = optimum.verdict_text(res, {"pressure": 1.5})
+    assert text.startswith("optimum reached: 2 of 2")
+    assert "switching, imposed, fits 3 lower in J" in text
+    assert text.index("imposed") < text.index("residual RMS")
+    res.runs[1].stages["forced"] = -20.0 - 0.5 * optimum.FORCED_GAP_NAMED
+    assert "imposed" not in optimum.verdict_text(res, {"pressure": 1.5})

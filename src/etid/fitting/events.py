@@ -25,10 +25,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize
+from scipy import optimize, signal
 from scipy.stats import qmc
 
-from etid.constants import SWITCH_FORCE
+from etid.constants import SPLIT_HOUSING, SWITCH_FORCE
 from etid.fitting.cmaes import cmaes
 from etid.fitting.objective import THRESHOLDS, ExactObjective, Schedule, search_names
 from etid.fitting.problem import FitProblem
@@ -45,6 +45,11 @@ MIN_RUN_SAMPLES = 3
 as short as one sample: the brief stops of the housing split last 30–40 ms)."""
 STOP_HALF_WIDTH_S = 0.08
 """How far the forced stage may move a stop from where it was read (a sharp deceleration)."""
+MIN_REST_SAMPLES = 10
+"""Samples at rest that give the length's noise for :func:`with_brief_stops`."""
+BRIEF_STOP_SIGMAS = 6.0
+"""A dip of the reel speed is a brief stop when more prominent than this many times the
+speed's noise (:func:`with_brief_stops`)."""
 GO_HALF_WIDTH_S = 0.25
 """… and a start of growth: the speed rises slowly out of the noise of a tip at rest (the
 restart after a full stop is read 0.1–0.15 s late on synthetic trials)."""
@@ -86,19 +91,29 @@ def _runs(b: np.ndarray) -> list[tuple[int, int, bool]]:
     return [(int(s), int(e), bool(b[s])) for s, e in zip(starts, ends, strict=True)]
 
 
+def _reel(problem: FitProblem) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The reel's speed and acceleration at each sample (:func:`reel_kinematics`), the noise of
+    that speed [m/s] (the length's point-to-point noise through the quadratic's slope) and the
+    speed below which the tip is at rest [m/s]."""
+    t, L = problem.t, problem.y["length"]
+    v, a = reel_kinematics(t, L)
+    d2 = np.diff(L, 2)
+    noise_L = 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / math.sqrt(6.0)
+    h = float(np.median(np.diff(t)))
+    noise_v = noise_L / (h * math.sqrt(10.0))  # slope of a 5-sample quadratic: 1/√Σk²
+    return v, a, noise_v, max(STOP_SPEED_M_S, 3.0 * noise_L / h)
+
+
 def find_events(problem: FitProblem) -> Events:
     """The switching events of the data (see the module docstring): STUCK where the reel is at
     rest or decelerates at the stop decay rate, GROWING elsewhere; runs shorter than
     :data:`MIN_RUN_SAMPLES` are merged into their neighbours (except stops seen as a
     deceleration). A start is dated where the speed, extrapolated back at its acceleration,
     was zero; a stop at the last sample before the deceleration."""
-    t, L = problem.t, problem.y["length"]
+    t = problem.t
     if len(t) < 2 * MIN_RUN_SAMPLES:
         return Events(np.array([]), ())
-    v, a = reel_kinematics(t, L)
-    d2 = np.diff(L, 2)
-    noise_L = 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / math.sqrt(6.0)
-    v_rest = max(STOP_SPEED_M_S, 3.0 * noise_L / float(np.median(np.diff(t))))
+    v, a, _, v_rest = _reel(problem)
     alpha = float(problem.base["alpha_stop"])
     moving = v > v_rest
     decel = moving & (a < -DECELERATION_FRACTION * alpha * np.maximum(v, 0.0))
@@ -122,6 +137,67 @@ def find_events(problem: FitProblem) -> Events:
             times.append(float(np.clip(t_go, t[max(s - 3, 0)], t[s])))
             kinds.append(GO)
     return Events(np.array(times, float), tuple(kinds))
+
+
+def with_brief_stops(problem: FitProblem, events: Events) -> Events | None:
+    """The events with the brief stops :func:`find_events` misdates or misses, or None where
+    there are none or the model makes none. With two compartments and the housing split the
+    tip is driven by the tube's own small volume, which refills in tens of milliseconds: the
+    tip stops for 20–90 ms while the reel keeps paying out (where the drive compartment holds
+    the housing, the synthetic trials' stops last 0.2–0.4 s and bring the reel to rest; the
+    lab's recordings, fitted with the supply-line split, show tens of speed dips per trial
+    that are not taken for stops): the reel's speed dips by a quarter and recovers, never
+    reaching rest and often decelerating too little, smeared over five samples, to read as a
+    stop. Such a stop then gets its restart at the same instant (dated as where the speed
+    would have reached zero), or is not seen at all, and a forced run switched at those times
+    is forced to the wrong switching (synthetic trial 19, Table 1 bounds: J −4.9 at the truth
+    against −23.8 free-running). Here every dip of the reel speed more prominent than
+    :data:`BRIEF_STOP_SIGMAS` times its noise, while moving, is a stop that ends at the sample
+    before the speed's minimum and begins half-way from the speed's last maximum before the
+    dip (the five-sample quadratic smears the dip over both sides: on trial 19 these dates are
+    within 10 ms of the truth's); a dip of a stop that was read re-dates that stop's
+    restart."""
+    t, mo = problem.t, problem.model_options
+    if mo.compartments != 2 or mo.split != SPLIT_HOUSING:
+        return None  # the drive compartment holds the housing's volume: stops are long
+    if len(t) < 2 * MIN_RUN_SAMPLES or not len(events):
+        return None
+    v, _, noise_v, v_rest = _reel(problem)
+    # the length's noise where the reel is at rest, if it rests long enough: the kinks of
+    # closely spaced brief stops inflate the point-to-point scatter of a moving reel
+    rest = (v[1:-1] <= v_rest) & (v[:-2] <= v_rest) & (v[2:] <= v_rest)
+    if rest.sum() >= MIN_REST_SAMPLES:
+        d2 = np.diff(problem.y["length"], 2)[rest]
+        noise_L = 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / math.sqrt(6.0)
+        noise_v = min(noise_v, noise_L / (float(np.median(np.diff(t))) * math.sqrt(10.0)))
+    dips, _ = signal.find_peaks(-v, prominence=BRIEF_STOP_SIGMAS * noise_v)
+    times = list(events.times)
+    kinds = list(events.kinds)
+    changed = False
+    for i in dips:
+        if v[i] <= v_rest or i < 2:
+            continue
+        t_go = float(t[i - 1])
+        j = i
+        while j > 0 and v[j - 1] > v[j]:
+            j -= 1
+        t_max = float(t[j])
+        t_stop = 0.5 * (t_max + t_go)
+        k = int(np.searchsorted(times, t[i], side="right"))  # read events before the dip
+        if k == 0 or kinds[k - 1] != GO:
+            continue  # before any growth, or inside a stop that was read
+        h = float(t[i] - t[i - 1])
+        if k >= 2 and kinds[k - 2] == STOP and t_max - times[k - 1] < 2.0 * h:
+            if t_go > times[k - 1]:  # the dip of a read stop whose restart was dated with it
+                times[k - 1] = t_go
+                changed = True
+            continue
+        if t_max <= times[k - 1] or (k < len(times) and t_go >= times[k]):
+            continue  # not clear of the growth's own start and end
+        times[k:k] = [t_stop, max(t_go, t_stop + Schedule.MIN_GAP_S)]
+        kinds[k:k] = [STOP, GO]
+        changed = True
+    return Events(np.array(times, float), tuple(kinds)) if changed else None
 
 
 def forced_objective(

@@ -39,6 +39,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import numpy as np
 from scipy.stats import qmc
@@ -270,7 +271,9 @@ class Prepared:
 
     events: ev.Events
     variants: list[ev.Events]
-    """The events read off the reel, and without a last stop (it may be the end stop)."""
+    """The events read off the reel, without a last stop (it may be the end stop), and with
+    the brief stops the reading misdates or misses (:func:`etid.fitting.events.with_brief_stops`),
+    where there are any."""
     variant_starts: list[Started]
     """:func:`_variant_starts` of each variant."""
     free_screen: Started
@@ -296,6 +299,9 @@ def prepare(
     variants = [events] if ev.GO in events.kinds else []
     if len(events) > 1 and events.kinds[-1] == ev.STOP:
         variants.append(events.without_last())  # a last stop may be the end stop (Lmax)
+    brief = ev.with_brief_stops(problem, events) if variants else None
+    if brief is not None:
+        variants.append(brief)  # the brief stops of the housing split, dated off the speed's dips
     base = problem.start_values()
     return Prepared(
         events=events,
@@ -427,10 +433,31 @@ named in the verdict: correlated noise alone leaves a few times it (the truth of
 lab-like synthetic trials: 90 % of them below 4.2×, ``benchmarks/results/noise.md``)."""
 
 
+FORCED_GAP_NAMED = 1.5
+"""A forced stage that ends this far below the optimum's J is named in the verdict: the
+data's own switching, imposed on the model, fits much better than any thresholds found
+reproduce it. On the lab-like synthetic trials the truth's gap is below 0.1; the fits
+that end beyond 1.6× the truth's RMSE have gaps of 1.8–2.4 (``scripts/forced_gap.py``)."""
+
+
+class _SearchOutcome(Protocol):
+    J: float
+    runs: Sequence[Any]
+
+
+def forced_gap(result: _SearchOutcome) -> float | None:
+    """How far the best forced stage of any run ended below the optimum's J (None when no
+    run had a forced stage). Takes a :class:`SearchResult` or the saved
+    :class:`etid.fitting.result.OptimumRecord`."""
+    forced = [r.stages["forced"] for r in result.runs if "forced" in r.stages]
+    return result.J - min(forced) if forced else None
+
+
 def verdict_text(result: SearchResult, noise_ratio: Mapping[str, float]) -> str:
     """The search's verdict in words: reached only when at least two independent runs end
-    within :data:`AGREE_TOL` of the best J; then each fitted signal's residual RMS over the
-    data's point-to-point noise, naming those above :data:`NOISE_RATIO_NAMED`."""
+    within :data:`AGREE_TOL` of the best J; a forced stage far below the optimum
+    (:func:`forced_gap`); then each fitted signal's residual RMS over the data's
+    point-to-point noise, naming those above :data:`NOISE_RATIO_NAMED`."""
     n, k = len(result.runs), result.n_agree
     if result.reached:
         head = f"optimum reached: {k} of {n} independent runs agree within {AGREE_TOL:g} in J"
@@ -445,6 +472,13 @@ def verdict_text(result: SearchResult, noise_ratio: Mapping[str, float]) -> str:
                 f" (the last search from the best run went {gap:.2g} lower, into a basin no "
                 "run reached on its own)"
             )
+    forced = forced_gap(result)
+    if forced is not None and forced >= FORCED_GAP_NAMED:
+        head += (
+            f"; the data's own switching, imposed, fits {forced:.2g} lower in J than the "
+            "thresholds reproduce it (a threshold basin not found, or the threshold law's "
+            "mismatch)"
+        )
     if not noise_ratio:
         return head
     ratios = ", ".join(f"{s} {r:.2g}×" for s, r in noise_ratio.items())

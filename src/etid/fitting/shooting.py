@@ -51,46 +51,55 @@ class StageResult:
     states: np.ndarray
 
 
-def _state_scaling(problem: FitProblem, model: SmoothModel) -> tuple[np.ndarray, np.ndarray]:
-    """(offset, scale) of each state: lengths in 0.1 m, speeds in 0.1 m/s, moles as gauge
-    pressure in 10 kPa of a reference volume, volumes in 0.1 L."""
+MOLES_SCALE_PA = 1e4
+"""Scale of the moles states: 10 kPa of gauge pressure in the compartment's reference volume."""
+MIN_GAUGE_PA = -8e4
+"""Lowest gauge pressure a node's moles may stand for (about 21 kPa absolute: far below
+anything the rig reaches, well above vacuum); in which volume: :func:`_state_scaling`."""
+
+
+def _compartment_volumes(problem: FitProblem, V_et: float) -> tuple[float, float]:
+    """(V_C1, V_C2) [m³] with the tube's volume ``V_et`` (one compartment: all in C1)."""
     p = problem.base
-    RT, P_atm, Vh = p["RT"], p["Patm"], p["Vhousing"]
-    V_et_ref = 0.25 * math.pi * p["ET_radius"] ** 2
     V1, V2 = physics.compartment_volumes(
-        Vh, V_et_ref, p["Vsupply_fraction"], problem.model_options.split == "supply_line"
+        p["Vhousing"], V_et, p["Vsupply_fraction"], problem.model_options.split == "supply_line"
     )
     if problem.model_options.compartments == 1:
-        V1 = V1 + V2
+        return V1 + V2, 0.0
+    return V1, V2
+
+
+def _state_scaling(
+    problem: FitProblem, model: SmoothModel
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(offset, scale, lower, upper bound of the scaled state) of each state: lengths in 0.1 m,
+    speeds in 0.1 m/s, moles as gauge pressure in 10 kPa of a reference volume (the tube's
+    part of it: 1 m of tube), volumes in 0.1 L.
+
+    A compartment's moles are bounded below by :data:`MIN_GAUGE_PA` in its reference volume,
+    or, where the compartment is the tube alone (two compartments, housing split), in the
+    tube's volume at its initial length ``L0_m``: a few thousandths of the reference one,
+    where a bound in the reference volume would hold the first nodes' moles at tens of
+    atmospheres in the short tube (and IPOPT stopped at its first iterate, on NaNs)."""
+    p = problem.base
+    RT, P_atm = p["RT"], p["Patm"]
+    V_et_ref = 0.25 * math.pi * p["ET_radius"] ** 2
+    V_ref = _compartment_volumes(problem, V_et_ref)
+    V_fixed = _compartment_volumes(problem, 0.0)
     ref = {
-        "L": (0.0, 0.1),
-        "L_dot": (0.0, 0.1),
-        "V_et": (0.0, 1e-4),
-        "g": (0.0, 1.0),
-        "N1": (P_atm * V1 / RT, 1e4 * V1 / RT),
-        "N2": (P_atm * V2 / RT, 1e4 * V2 / RT),
-        "theta": (0.0, 10.0),
-        "theta_dot": (0.0, 10.0),
+        "L": (0.0, 0.1, -0.5, 30.0),
+        "L_dot": (0.0, 0.1, -2.0, 30.0),
+        "V_et": (0.0, 1e-4, -1.0, 100.0),
+        "g": (0.0, 1.0, -0.2, 1.2),
+        "theta": (0.0, 10.0, -10.0, 1e3),
+        "theta_dot": (0.0, 10.0, -10.0, 1e3),
     }
-    off = np.array([ref[n][0] for n in model.state_names])
-    sc = np.array([ref[n][1] for n in model.state_names])
-    return off, sc
-
-
-def _state_bounds(model: SmoothModel) -> tuple[np.ndarray, np.ndarray]:
-    b = {
-        "L": (-0.5, 30.0),
-        "L_dot": (-2.0, 30.0),
-        "V_et": (-1.0, 100.0),
-        "g": (-0.2, 1.2),
-        "N1": (-8.0, 15.0),
-        "N2": (-8.0, 15.0),
-        "theta": (-10.0, 1e3),
-        "theta_dot": (-10.0, 1e3),
-    }
-    lo = np.array([b[n][0] for n in model.state_names])
-    hi = np.array([b[n][1] for n in model.state_names])
-    return lo, hi
+    for k, (V, V0) in enumerate(zip(V_ref, V_fixed, strict=True)):
+        smallest = V if V0 > 0.0 else problem.model_options.L0_m * V_et_ref
+        lo = ((P_atm + MIN_GAUGE_PA) * smallest / V - P_atm) / MOLES_SCALE_PA if V > 0 else 0.0
+        ref[f"N{k + 1}"] = (P_atm * V / RT, MOLES_SCALE_PA * V / RT, lo, 15.0)
+    cols = np.array([ref[n] for n in model.state_names]).T
+    return cols[0], cols[1], cols[2], cols[3]
 
 
 def initial_states(
@@ -218,7 +227,7 @@ class ShootingNLP:
         nz = len(names)
         z = ca.MX.sym("z", nz)
         Xi = ca.MX.sym("X", model.nx, N)
-        off, sc = _state_scaling(problem, model)
+        off, sc, self.x_lo, self.x_hi = _state_scaling(problem, model)
         self.x_off, self.x_sc = off, sc
         X = ca.repmat(ca.DM(off), 1, N) + ca.repmat(ca.DM(sc), 1, N) * Xi
 
@@ -315,9 +324,8 @@ class ShootingNLP:
         opts["iteration_callback"] = self.recorder
         self.solver = ca.nlpsol("ms", "ipopt", nlp, opts)
         zlo, zhi = problem.z_bounds(names)
-        slo, shi = _state_bounds(model)
-        self.w_lo = np.concatenate([zlo, np.tile(slo, N)])
-        self.w_hi = np.concatenate([zhi, np.tile(shi, N)])
+        self.w_lo = np.concatenate([zlo, np.tile(self.x_lo, N)])
+        self.w_hi = np.concatenate([zhi, np.tile(self.x_hi, N)])
         self.pred_fn = ca.Function("pred", [w_all], [pred[k] for k in SIGNALS])
         self.names = names
         self.N = N
@@ -332,8 +340,7 @@ class ShootingNLP:
         zlo, zhi = self.w_lo[: len(z0)], self.w_hi[: len(z0)]
         z0 = np.clip(z0, zlo, zhi)
         Xi0 = (states - self.x_off[:, None]) / self.x_sc[:, None]
-        slo, shi = _state_bounds(self.model)
-        Xi0 = np.clip(Xi0, slo[:, None], shi[:, None])
+        Xi0 = np.clip(Xi0, self.x_lo[:, None], self.x_hi[:, None])
         w0 = np.concatenate([z0, Xi0.T.ravel()])  # vec() is column-major: node after node
         zr = z0 if z_ref is None else z_ref
         t0 = time.perf_counter()

@@ -1,0 +1,81 @@
+"""The recovery benchmark's tables at today's code, from runs of parts of it.
+
+Run from the repository root::
+
+    python scripts/recovery_combine.py
+
+A change that touches only some kinds of trial (here: two compartments with the housing split)
+is measured by rerunning those trials (``bench_recovery.py --only ...``); the other trials'
+rows still stand. For each bounds setting this reads the listed row files in order (a trial in
+a later file replaces its row from an earlier one), checks that all 30 trials are there once,
+writes ``benchmarks/results/recovery_<bounds>_combined.md`` and ``.csv`` and prints the
+summary: within 1.2× and 2× of the truth's RMSE on every signal, the verdicts, wall times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from bench_recovery import summarise  # noqa: E402
+
+PARTS = {
+    "wide": ["recovery_wide_v7.csv", "recovery_wide_v8_housing.csv"],
+    "table": [
+        "recovery_table_v7a.csv",
+        "recovery_table_v7.csv",
+        "recovery_table_v8_housing.csv",
+    ],
+}
+"""Row files of each bounds setting, oldest first: v7 = commit 3bd67bb's search (every trial),
+v8 = the housing-split trials rerun with the multiple-shooting bounds and brief-stop events."""
+N_TRIALS = 30
+
+
+def combine(bounds: str) -> pd.DataFrame:
+    rows: dict[str, pd.Series] = {}
+    for name in PARTS[bounds]:
+        for _, r in pd.read_csv(RESULTS / name).iterrows():
+            rows[r["trial"]] = r
+    df = pd.DataFrame(list(rows.values())).sort_values("trial").reset_index(drop=True)
+    if len(df) != N_TRIALS:
+        raise SystemExit(f"{bounds}: {len(df)} trials in {PARTS[bounds]}, expected {N_TRIALS}")
+    return df
+
+
+def main() -> int:
+    for bounds in PARTS:
+        df = combine(bounds)
+        args = argparse.Namespace(n=N_TRIALS, seed=2024, only=None, rescore=False, fit_args=[])
+        text = summarise(df, bounds, args)
+        head = (
+            f"Combined by `python scripts/recovery_combine.py` from {', '.join(PARTS[bounds])} "
+            "(a trial in a later file replaces its earlier row).\n\n"
+        )
+        out = RESULTS / f"recovery_{bounds}_combined"
+        df.to_csv(out.with_suffix(".csv"), index=False)
+        lines = text.splitlines(keepends=True)
+        out.with_suffix(".md").write_text(lines[0] + "\n" + head + "".join(lines[2:]))
+        print("\n".join(text.splitlines()[:10]))
+        worst = df.sort_values("worst_ratio", ascending=False).head(5)
+        print(
+            "largest worst ratios:",
+            ", ".join(
+                f"{t[-2:]} {m} {w:.2f}"
+                for t, m, w in zip(
+                    worst["trial"], worst["model"], worst["worst_ratio"], strict=True
+                )
+            ),
+        )
+        print()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

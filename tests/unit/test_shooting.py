@@ -1,0 +1,43 @@
+"""Multiple shooting's NLP: its state scaling and bounds admit the model's own states."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from etid.fitting.fit import _first_stage_nlp
+from etid.fitting.options import FitOptions
+from etid.fitting.problem import make_problem
+from etid.fitting.shooting import initial_states
+from etid.fitting.starts import screen
+from etid.trials import load_trial
+
+LAYOUTS = [(1, "supply_line"), (1, "housing"), (2, "supply_line"), (2, "housing")]
+
+
+@pytest.mark.parametrize(("compartments", "split"), LAYOUTS)
+def test_first_stage_starts_from_finite_constraints(compartments: int, split: str) -> None:
+    """Every compartment layout: the nodes of a start (the exact simulation of the start, and
+    the states read off the data) lie inside the NLP's state bounds, their constraints are
+    finite, and IPOPT takes a step. With the housing split the tube is a compartment of its
+    own whose volume at the start is a few hundredths of the reference one; moles bounded in
+    the reference volume were clipped to tens of atmospheres in the short tube, and IPOPT
+    stopped at iteration 0 with Invalid_Number_Detected."""
+    opts = FitOptions.quick(compartments=compartments, split=split, t_end_s=1.5, seed=3)
+    problem = make_problem(load_trial("demo"), opts)
+    nlp = _first_stage_nlp(problem)
+    (_, start), *_ = screen(problem, np.random.default_rng(3))
+    g_of = nlp.solver.get_function("nlp_g")
+    for from_measurements in (False, True):
+        X = initial_states(problem, nlp.model, start, from_measurements)
+        Xi = (X - nlp.x_off[:, None]) / nlp.x_sc[:, None]
+        inside = (Xi >= nlp.x_lo[:, None]) & (Xi <= nlp.x_hi[:, None])
+        ok_rows = inside.all(axis=1)
+        outside = [n for n, ok in zip(nlp.model.state_names, ok_rows, strict=True) if not ok]
+        assert not outside, f"node states outside the NLP's bounds: {outside}"
+        z0 = np.array([problem.to_z(n, start[n]) for n in nlp.names])
+        g = np.asarray(g_of(np.concatenate([z0, Xi.T.ravel()]), z0)).ravel()
+        assert np.all(np.isfinite(g))
+    r = nlp.solve(start, initial_states(problem, nlp.model, start, True))
+    assert r.status != "Invalid_Number_Detected"
+    assert r.iterations > 0
