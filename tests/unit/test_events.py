@@ -164,3 +164,38 @@ def test_no_brief_stops_where_the_tip_comes_to_rest(synthetic):
     """Stops long enough to bring the reel to rest are read as they are: no variant."""
     problem, _, _ = synthetic
     assert ev.with_brief_stops(problem, ev.find_events(problem)) is None
+
+
+def test_own_events_are_the_free_runs_switching(synthetic):
+    """The free-running model's own switching, read at the fit's step, is the truth's
+    switching, and a run forced to it scores as the free run does."""
+    problem, truth, switches = synthetic
+    dt = problem.options.dt_exact_s
+    own = ev.own_events(problem, truth, dt)
+    np.testing.assert_allclose(own.times, switches * dt + T_START, rtol=0, atol=1e-9)
+    assert own.kinds == tuple(ev.GO if m % 2 == 0 else ev.STOP for m in range(len(own)))
+    J_free = ExactObjective(problem, truth, names=[])(np.zeros(0))
+    J_own = ExactObjective(problem, truth, names=[], schedule=Schedule(own.times))(np.zeros(0))
+    assert J_own == pytest.approx(J_free, abs=1e-9)
+
+
+def test_own_switching_refinement_lowers_J_from_a_point_off_the_truth(brief):
+    """From mechanics and a threshold a little off the truth, the refinement by the model's
+    own switching keeps only rounds that lower J, and returns J of the values it returns."""
+    from etid.fitting import optimum
+
+    problem, truth, _ = brief
+    assert ev.stops_briefly(problem.model_options)
+    start = {**truth, "Kdrag": 1.1 * truth["Kdrag"], "PBA_static": truth["PBA_static"] + 150.0}
+    J0, start = ExactObjective(problem, start).full_values(start)
+    budget = {
+        **optimum.DEFAULT_BUDGET,
+        "own_rounds": 2,
+        "own_forced_fevals": 600,
+        "unseen_fevals": 200,
+        "final_fevals": 400,
+    }
+    J, values, kept, nfev = optimum.own_switching_refine(problem, start, J0, budget, seed=5)
+    assert kept >= 1 and J < J0 - 0.1, (J0, J)
+    assert nfev > budget["own_forced_fevals"]
+    assert ExactObjective(problem, values).full_values(values)[0] == pytest.approx(J, abs=1e-9)

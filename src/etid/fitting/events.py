@@ -33,6 +33,7 @@ from etid.fitting.cmaes import cmaes
 from etid.fitting.objective import THRESHOLDS, ExactObjective, Schedule, search_names
 from etid.fitting.problem import FitProblem
 from etid.model import exact, physics
+from etid.model.options import ModelOptions
 
 GO, STOP = "go", "stop"
 STOP_SPEED_M_S = 0.02
@@ -139,6 +140,28 @@ def find_events(problem: FitProblem) -> Events:
     return Events(np.array(times, float), tuple(kinds))
 
 
+def stops_briefly(mo: ModelOptions) -> bool:
+    """Whether the model's tip stops briefly (two compartments with the housing split: the
+    tube's own small volume drives the tip and refills in tens of milliseconds), so that the
+    reel's reading misdates its stops (:func:`with_brief_stops`)."""
+    return mo.compartments == 2 and mo.split == SPLIT_HOUSING
+
+
+def own_events(problem: FitProblem, values: Mapping[str, float], dt: float) -> Events:
+    """The switching of the free-running model at ``values``: the data times [s] at which its
+    tip goes GROWING (:data:`GO`) or STUCK (:data:`STOP`), simulated at the step ``dt`` over
+    the data's span (a tip growing from the start goes at the first step)."""
+    p = problem.model_vector(values)
+    t_start = float(values.get("t_start", 0.0))
+    n = int(np.ceil((problem.t[-1] - t_start) / dt)) + 2
+    rows = exact.run(p, problem.model_options, dt, n, np.arange(n, dtype=np.int64))
+    growing = rows[:, exact.C_MODE] < 2
+    growing[0] = False  # the schedule's tip is STUCK from the start
+    steps = np.flatnonzero(growing[1:] != growing[:-1]) + 1
+    kinds = tuple(GO if growing[k] else STOP for k in steps)
+    return Events(t_start + steps * dt, kinds)
+
+
 def with_brief_stops(problem: FitProblem, events: Events) -> Events | None:
     """The events with the brief stops :func:`find_events` misdates or misses, or None where
     there are none or the model makes none. With two compartments and the housing split the
@@ -157,8 +180,8 @@ def with_brief_stops(problem: FitProblem, events: Events) -> Events | None:
     dip (the five-sample quadratic smears the dip over both sides: on trial 19 these dates are
     within 10 ms of the truth's); a dip of a stop that was read re-dates that stop's
     restart."""
-    t, mo = problem.t, problem.model_options
-    if mo.compartments != 2 or mo.split != SPLIT_HOUSING:
+    t = problem.t
+    if not stops_briefly(problem.model_options):
         return None  # the drive compartment holds the housing's volume: stops are long
     if len(t) < 2 * MIN_RUN_SAMPLES or not len(events):
         return None

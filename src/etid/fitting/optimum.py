@@ -26,7 +26,9 @@ that give up one burst's timing for the rest (tube3_t3: J −7.53 from the force
 the screen). Where the data show no start of growth these are the only runs. The best point of
 every run or proposal is finished by a last search of what a forced run does not see
 (:data:`UNSEEN_WHEN_FORCED`, at the fit's step: a local search with small steps does not leave
-the basin of a misplaced end stop) and a last local search.
+the basin of a misplaced end stop) and a last local search. Where the tip stops briefly (two
+compartments, housing split) the result is then refined by its own switching
+(:func:`own_switching_refine`).
 
 **Verdict** (:func:`verdict`): the optimum is taken as reached when at least two independent
 runs end within :data:`AGREE_TOL` of the best J, and the fit then reports for each signal
@@ -47,7 +49,7 @@ from scipy.stats import qmc
 from etid._pool import Started, Tasks
 from etid.fitting import events as ev
 from etid.fitting.cmaes import cmaes, local_search
-from etid.fitting.objective import BAD, THRESHOLDS, ExactObjective
+from etid.fitting.objective import BAD, THRESHOLDS, ExactObjective, Schedule, search_names
 from etid.fitting.problem import FitProblem
 
 AGREE_TOL = 0.25
@@ -133,6 +135,8 @@ DEFAULT_BUDGET = {
     "final_fevals": 3000,
     "free_screen": 4000,
     "free_fevals": 3000,
+    "own_rounds": 4,
+    "own_forced_fevals": 3000,
 }
 """Exact-simulator runs per stage (see :func:`search`)."""
 
@@ -263,6 +267,54 @@ def one_run(
     nfev += fine.nfev
     J, values = fine.full_values(fine.best[1])
     return RunResult(J, values, J0, nfev, time.perf_counter() - t0, stages)
+
+
+def own_switching_refine(
+    problem: FitProblem,
+    values: Mapping[str, float],
+    J: float,
+    budget: Mapping[str, int],
+    seed: int,
+) -> tuple[float, dict[str, float], int, int]:
+    """The result refined by its own switching, where the tip stops briefly
+    (:func:`etid.fitting.events.stops_briefly`): the events read off the reel date brief
+    stops to tens of milliseconds, while the free-running J needs the thresholds to a few
+    pascals, so a search may end with the mechanics fitted to a switching a little off the
+    one its thresholds make. Each round reads the free-running model's own switching times
+    (:func:`etid.fitting.events.own_events`), fits the parameters but the thresholds with the
+    tip forced to exactly those times (CMA-ES, :data:`COARSE_DT_S`), takes the better of the
+    thresholds searched from the kept ones and from the forced run's drive pressure at those
+    times (:func:`unseen_search`), and ends with the local search at the fit's step. A round
+    is kept only if it lowers J; the rounds stop at the first that does not (at most
+    ``budget["own_rounds"]``). Returns (J, values, rounds kept, simulations).
+
+    Synthetic trials with the housing split, Table 1 bounds: trial 25 from J −23.10 to
+    −24.61 (the truth's −24.59), trial 14 from 2.0× to 1.5× the truth's RMSE."""
+    names = [n for n in search_names(problem) if n not in THRESHOLDS]
+    best_J, best = J, dict(values)
+    nfev = kept = 0
+    for r in range(budget["own_rounds"]):
+        own = ev.own_events(problem, best, COARSE_DT_S)
+        if ev.GO not in own.kinds:
+            break
+        s = seed + 131 * r
+        forced = ExactObjective(problem, best, names, Schedule(own.times), dt=COARSE_DT_S)
+        cmaes(forced, forced.z_of(best), 0.05, budget["own_forced_fevals"], s)
+        v = {**best, **forced.best[1]}
+        nfev += forced.nfev
+        kept_thresholds = unseen_search(problem, v, budget["unseen_fevals"], s + 1, COARSE_DT_S)
+        at_events = {**v, **ev.thresholds_at_events(problem, v, own, COARSE_DT_S)}
+        read = unseen_search(problem, at_events, budget["unseen_fevals"], s + 2, COARSE_DT_S)
+        nfev += 2 * budget["unseen_fevals"]
+        candidate = min(kept_thresholds, read, key=lambda x: x[0])[1]
+        fine = ExactObjective(problem, candidate)
+        local_search(fine, fine.z_of(candidate), budget["final_fevals"], s + 3)
+        nfev += fine.nfev
+        Jr, vr = fine.full_values(fine.best[1])
+        if Jr >= best_J:
+            break
+        best_J, best, kept = Jr, vr, kept + 1
+    return best_J, best, kept, nfev
 
 
 @dataclass
@@ -412,13 +464,17 @@ def search(
     fine(fine.z_of(v))
     local_search(fine, fine.z_of(fine.best[1]), budget["final_fevals"], seed + 99991)
     J, values = fine.full_values(fine.best[1])
+    nfev += fine.nfev
+    if ev.stops_briefly(problem.model_options):
+        J, values, _, n_own = own_switching_refine(problem, values, J, budget, seed + 7717)
+        nfev += n_own
     return SearchResult(
         J=J,
         values=values,
         runs=runs,
         n_agree=_n_agree(runs, J),
         events=len(events),
-        nfev=nfev + fine.nfev,
+        nfev=nfev,
         wall_time_s=time.perf_counter() - t0,
     )
 
