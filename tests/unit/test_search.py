@@ -78,6 +78,42 @@ def test_the_search_in_worker_processes_is_the_search_made_here(problem_and_trut
     assert pooled.nfev == here.nfev
 
 
+OWN_SMALL = {**SMALL, "own_rounds": 2, "own_forced_fevals": 200}
+
+
+@pytest.fixture(scope="module")
+def housing_problem(tmp_path_factory):
+    """A short trial of two compartments with the housing split, whose tip stops briefly."""
+    mo = preset("evtmod", compartments=2, split="housing")
+    truth = parameter_set("demo").with_values(
+        name="truth", Psource=118.5e3, PBA_static=113e3, PHalt_dyn=110e3, Tau_coulomb=12e-3
+    )
+    nuisance = {"flow_gain": 0.1, "P_offset": -300.0, "L_offset": -0.04, "t_start": -0.06}
+    spec = SyntheticSpec(truth, mo, duration_s=2.5, seed=12, nuisance=nuisance)
+    files = write_trial(spec, tmp_path_factory.mktemp("search-housing") / "syn")
+    trial = read_recording(files.csv, rig=files.rig)
+    return FitProblem(trial, FitOptions(), mo, base_parameter_set(trial, mo))
+
+
+def test_the_best_runs_are_refined_by_their_own_switching(housing_problem):
+    """Where the tip stops briefly the two best runs (and only they) are refined by their own
+    switching: their J never rises, the verdict's agreement counts the refined J, and the
+    search in worker processes is the search made here."""
+    problem = housing_problem
+    args = dict(n_runs=2, seed=4, budget=OWN_SMALL)
+    here = optimum.search(problem, problem.start_values(), **args)
+    refined = [r for r in here.runs if "own" in r.stages]
+    assert len(refined) == optimum.N_OWN_REFINED
+    assert all(r.J == r.stages["own"] <= r.stages["local"] + 1e-9 for r in refined)
+    unrefined = [r.J for r in here.runs if "own" not in r.stages]
+    assert min(r.J for r in refined) <= min(unrefined, default=float("inf"))
+    assert here.n_agree == optimum._n_agree(here.runs, here.J)
+    with tasks(2) as pool:
+        pooled = optimum.search(problem, problem.start_values(), **args, tasks=pool)
+    assert pooled.values == here.values and pooled.J == here.J
+    assert [r.stages for r in pooled.runs] == [r.stages for r in here.runs]
+
+
 @pytest.mark.parametrize(("stop_at", "first"), [(0, 0), (3, 2), (10, 3), (10, 8), (100, 2)])
 def test_tasks_until_stops_where_the_loop_here_stops(stop_at: int, first: int) -> None:
     """``until`` in a pool returns what the serial loop returns, whatever started ahead."""

@@ -27,8 +27,9 @@ the screen). Where the data show no start of growth these are the only runs. The
 every run or proposal is finished by a last search of what a forced run does not see
 (:data:`UNSEEN_WHEN_FORCED`, at the fit's step: a local search with small steps does not leave
 the basin of a misplaced end stop) and a last local search. Where the tip stops briefly (two
-compartments, housing split) the result is then refined by its own switching
-(:func:`own_switching_refine`).
+compartments, housing split) the two best runs are first refined by their own switching
+(:func:`own_switching_refine`), each independently, so that the verdict's agreement is that
+of refined runs.
 
 **Verdict** (:func:`verdict`): the optimum is taken as reached when at least two independent
 runs end within :data:`AGREE_TOL` of the best J, and the fit then reports for each signal
@@ -107,7 +108,8 @@ class RunResult:
     nfev: int
     wall_time_s: float
     stages: dict[str, float] = field(default_factory=dict)
-    """J after each stage (screen, forced, thresholds, local)."""
+    """J after each stage (screen, forced, thresholds or coarse, local; own where the run
+    was refined by its own switching, :func:`_refine_best_runs`)."""
 
 
 @dataclass
@@ -317,6 +319,42 @@ def own_switching_refine(
     return best_J, best, kept, nfev
 
 
+N_OWN_REFINED = 2
+"""The best runs refined by their own switching (:func:`_refine_best_runs`): two, so that
+the verdict's agreement is that of two refined runs."""
+
+
+def _refine_best_runs(
+    problem: FitProblem,
+    runs: list[RunResult],
+    budget: Mapping[str, int],
+    seed: int,
+    tasks: Tasks,
+    progress: Progress | None,
+) -> int:
+    """The :data:`N_OWN_REFINED` best runs, each refined by its own switching
+    (:func:`own_switching_refine`, independently, in ``tasks``): their J, values and
+    simulations updated in place, the refined J recorded as their stage ``own``. Returns the
+    simulations run."""
+    best = sorted(range(len(runs)), key=lambda i: runs[i].J)[:N_OWN_REFINED]
+    refined = tasks.map(
+        own_switching_refine,
+        [(problem, runs[i].values, runs[i].J, budget, seed + 31 * k) for k, i in enumerate(best)],
+    )
+    nfev = 0
+    for i, (J, values, kept, n) in zip(best, refined, strict=True):
+        r = runs[i]
+        if progress:
+            progress(
+                f"run {i + 1} refined by its own switching: J {r.J:.4g} → {J:.4g} "
+                f"({kept} round{'s' if kept != 1 else ''} kept, {n} simulations)"
+            )
+        r.stages["own"] = J
+        r.J, r.values, r.nfev = J, values, r.nfev + n
+        nfev += n
+    return nfev
+
+
 @dataclass
 class Prepared:
     """What the search computes before its start is known (:func:`prepare`)."""
@@ -452,6 +490,8 @@ def search(
             ],
         ),
     )
+    if ev.stops_briefly(problem.model_options):
+        nfev += _refine_best_runs(problem, runs, budget, seed + 7717, tasks, progress)
     # the best point of any run or proposal: what a forced run does not see searched again,
     # at the fit's step, then the last local search
     fine = ExactObjective(problem, start)
@@ -465,9 +505,6 @@ def search(
     local_search(fine, fine.z_of(fine.best[1]), budget["final_fevals"], seed + 99991)
     J, values = fine.full_values(fine.best[1])
     nfev += fine.nfev
-    if ev.stops_briefly(problem.model_options):
-        J, values, _, n_own = own_switching_refine(problem, values, J, budget, seed + 7717)
-        nfev += n_own
     return SearchResult(
         J=J,
         values=values,

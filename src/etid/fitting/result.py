@@ -268,7 +268,8 @@ class PolishRecord:
 class RunRecord:
     """One independent run of the global search (:func:`etid.fitting.optimum.one_run`):
     ``J`` where it ended, ``start_J`` at its start on the exact simulator at the fit's step,
-    ``stages`` J after each of its stages (screen, forced, thresholds or coarse, local)."""
+    ``stages`` J after each of its stages (screen, forced, thresholds or coarse, local; own
+    where it was refined by its own switching)."""
 
     J: float
     start_J: float

@@ -314,6 +314,9 @@ class ShootingNLP:
             "ipopt.print_level": int(problem.options.ipopt_print_level),
             "ipopt.max_iter": int(max_iter),
             "ipopt.sb": "yes",
+            # a step into NaN (a compartment emptied) is IPOPT's to back off from, and it does:
+            # CasADi's line per failed evaluation only when IPOPT's own output is asked for
+            "show_eval_warnings": int(problem.options.ipopt_print_level) > 0,
             **{f"ipopt.{k}": v for k, v in problem.options.ipopt},
         }
         if hessian == "gauss-newton":
