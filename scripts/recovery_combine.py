@@ -26,15 +26,17 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from bench_recovery import summarise  # noqa: E402
 
 PARTS = {
-    "wide": ["recovery_wide_v7.csv", "recovery_wide_v8_housing.csv"],
+    "wide": ["recovery_wide_v7.csv", "recovery_wide_v10_housing.csv"],
     "table": [
         "recovery_table_v7a.csv",
         "recovery_table_v7.csv",
-        "recovery_table_v8_housing.csv",
+        "recovery_table_v10_housing.csv",
     ],
 }
 """Row files of each bounds setting, oldest first: v7 = commit 3bd67bb's search (every trial),
-v8 = the housing-split trials rerun with the multiple-shooting bounds and brief-stop events."""
+v10 = the two-compartment housing-split trials rerun at commit a6afd7e (the multiple-shooting
+bounds per compartment, the brief-stop events, the best runs refined by their own switching);
+the other trials' fits do not pass through any of these."""
 N_TRIALS = 30
 
 
