@@ -9,7 +9,9 @@ is measured by rerunning those trials (``bench_recovery.py --only ...``); the ot
 rows still stand. For each bounds setting this reads the listed row files in order (a trial in
 a later file replaces its row from an earlier one), checks that all 30 trials are there once,
 writes ``benchmarks/results/recovery_<bounds>_combined.md`` and ``.csv`` and prints the
-summary: within 1.2× and 2× of the truth's RMSE on every signal, the verdicts, wall times.
+summary: within 1.2× and 2× of the truth's RMSE on every signal, the verdicts, wall times;
+then the rerun trials' worst ratios at each commit of :data:`HISTORY` (the README's table of
+the housing-split trials).
 """
 
 from __future__ import annotations
@@ -38,6 +40,41 @@ v10 = the two-compartment housing-split trials rerun at commit a6afd7e (the mult
 bounds per compartment, the brief-stop events, the best runs refined by their own switching);
 the other trials' fits do not pass through any of these."""
 N_TRIALS = 30
+
+HISTORY = {
+    bounds: [
+        ("before (3bd67bb)", PARTS[bounds][:-1]),
+        ("1+2 (3fa5a29)", [f"recovery_{bounds}_v8r_housing.csv"]),
+        ("1+2+3 (a6afd7e)", [PARTS[bounds][-1]]),
+    ]
+    for bounds in PARTS
+}
+"""The housing-split trials' worst ratios through the round's three changes (README: the
+multiple-shooting bounds per compartment, the brief-stop events, the own-switching
+refinement), each file rerun at the commit named."""
+
+
+def rows_of(names: list[str]) -> dict[str, pd.Series]:
+    rows: dict[str, pd.Series] = {}
+    for name in names:
+        for _, r in pd.read_csv(RESULTS / name).iterrows():
+            rows[r["trial"]] = r
+    return rows
+
+
+def history(bounds: str) -> str:
+    """Markdown table of the rerun trials' worst ratios at each version of :data:`HISTORY`."""
+    versions = [(label, rows_of(names)) for label, names in HISTORY[bounds]]
+    last = versions[-1][1]
+    head = ["trial", "bursts", *(f"worst ratio {label}" for label, _ in versions)]
+    head += ["verdict", "runs agreeing", "forced gap", "wall [s]"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for trial, r in sorted(last.items()):
+        cells = [trial[-2:], str(r["bursts"])]
+        cells += [f"{v[trial]['worst_ratio']:.2f}" if trial in v else "" for _, v in versions]
+        cells += [r["verdict"], r["n_agree"], f"{r['forced_gap']:.2f}", f"{r['wall_s']:.0f}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def combine(bounds: str) -> pd.DataFrame:
@@ -76,6 +113,10 @@ def main() -> int:
             ),
         )
         print()
+        if all((RESULTS / n).exists() for _, names in HISTORY[bounds] for n in names):
+            print(f"{bounds} bounds, the housing-split trials:")
+            print(history(bounds))
+            print()
     return 0
 
 

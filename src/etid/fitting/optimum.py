@@ -290,8 +290,10 @@ def own_switching_refine(
     is kept only if it lowers J; the rounds stop at the first that does not (at most
     ``budget["own_rounds"]``). Returns (J, values, rounds kept, simulations).
 
-    Synthetic trials with the housing split, Table 1 bounds: trial 25 from J −23.10 to
-    −24.61 (the truth's −24.59), trial 14 from 2.0× to 1.5× the truth's RMSE."""
+    The recovery benchmark's housing-split trials without it (commit 3fa5a29,
+    ``benchmarks/results/recovery_table_v8r_housing.csv``) and with it (a6afd7e, ``_v10_``):
+    Table 1 bounds, trial 27 from 2.29× to 1.00× the truth's RMSE, 04 from 2.56× to 1.89×,
+    14 from 1.08× to 0.87×; wide bounds, trial 08 from 1.49× to 1.34×."""
     names = [n for n in search_names(problem) if n not in THRESHOLDS]
     best_J, best = J, dict(values)
     nfev = kept = 0
@@ -529,8 +531,10 @@ lab-like synthetic trials: 90 % of them below 4.2×, ``benchmarks/results/noise.
 FORCED_GAP_NAMED = 1.5
 """A forced stage that ends this far below the optimum's J is named in the verdict: the
 data's own switching, imposed on the model, fits much better than any thresholds found
-reproduce it. On the lab-like synthetic trials the truth's gap is below 0.1; the fits
-that end beyond 1.6× the truth's RMSE have gaps of 1.8–2.4 (``scripts/forced_gap.py``)."""
+reproduce it. On the recovery benchmark's housing-split trials (``forced_gap`` in
+``benchmarks/results/recovery_*_v10_housing.csv``) the one fit beyond 1.5× the truth's RMSE
+(Table 1 bounds, trial 04, 1.89×) has a gap of 1.6, the fits within 1.2× at most 1.12; on
+the lab's trials seven of twelve fits are above it, up to 8.6 (``scripts/forced_gap.py``)."""
 
 
 class _SearchOutcome(Protocol):
