@@ -19,17 +19,15 @@ from pathlib import Path
 
 from etid.fitting import optimum
 from etid.fitting.result import FitResult
+from etid.report.tables import load_fits
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def main(argv: list[str]) -> int:
-    paths = [Path(a) for a in argv] or sorted(
-        p for p in (ROOT / "fits").glob("*.json") if p.name.count(".") == 1
-    )
+    fits = [FitResult.load(Path(a)) for a in argv] or load_fits(ROOT / "fits")
     rows = []
-    for p in paths:
-        res = FitResult.load(p)
+    for res in fits:
         opt = res.solver.optimum
         gap = None if opt is None else optimum.forced_gap(opt)
         rows.append((res.trial_id, opt.J if opt else float("nan"), gap))

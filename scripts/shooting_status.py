@@ -11,14 +11,18 @@ stopped at iteration 0 with ``Invalid_Number_Detected`` (a NaN at the first eval
 
 from __future__ import annotations
 
-import json
 import sys
 from collections import Counter
 from pathlib import Path
 
-from etid.fitting.result import FitResult
+from etid.errors import EtidError
+from etid.report.tables import load_fits
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _status(status: str, iterations: int) -> str:
+    return f"{status} in {'0' if iterations == 0 else '>0'} it"
 
 
 def main(argv: list[str]) -> int:
@@ -27,17 +31,20 @@ def main(argv: list[str]) -> int:
     stages: Counter[str] = Counter()
     n_fits = 0
     for folder in folders:
-        for path in sorted(folder.rglob("*.json")):
-            if json.loads(path.read_text()).get("schema") != FitResult.SCHEMA:
-                continue  # identify / diagnose reports and joint fits beside the fits
-            solver = FitResult.load(path).solver
-            n_fits += 1
-            first = max((s.smoothing for s in solver.stages), default=None)
-            for s in solver.starts:
-                starts[f"{s.status} in {'0' if s.iterations == 0 else '>0'} it"] += 1
-            for s in solver.stages:
-                if s.smoothing != first:
-                    stages[f"{s.status} in {'0' if s.iterations == 0 else '>0'} it"] += 1
+        for d in sorted({p.parent for p in folder.rglob("*.json")}):
+            try:
+                fits = load_fits(d)  # a folder of fits of one kind; other results passed over
+            except EtidError:
+                continue  # no fits here (e.g. a folder of analyses)
+            for res in fits:
+                solver = res.solver
+                n_fits += 1
+                first = max((s.smoothing for s in solver.stages), default=None)
+                for s in solver.starts:
+                    starts[_status(s.status, s.iterations)] += 1
+                for s in solver.stages:
+                    if s.smoothing != first:
+                        stages[_status(s.status, s.iterations)] += 1
     print(f"{n_fits} fits")
     for name, counts in (("starts", starts), ("continuation stages", stages)):
         total = sum(counts.values())

@@ -30,6 +30,7 @@ from scipy.stats import qmc
 
 from etid.constants import SPLIT_HOUSING, SWITCH_FORCE
 from etid.fitting.cmaes import cmaes
+from etid.fitting.noise import second_difference_noise
 from etid.fitting.objective import THRESHOLDS, ExactObjective, Schedule, search_names
 from etid.fitting.problem import FitProblem
 from etid.model import exact, physics
@@ -98,11 +99,15 @@ def _reel(problem: FitProblem) -> tuple[np.ndarray, np.ndarray, float, float]:
     speed below which the tip is at rest [m/s]."""
     t, L = problem.t, problem.y["length"]
     v, a = reel_kinematics(t, L)
-    d2 = np.diff(L, 2)
-    noise_L = 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / math.sqrt(6.0)
+    noise_L = second_difference_noise(np.diff(L, 2))
     h = float(np.median(np.diff(t)))
-    noise_v = noise_L / (h * math.sqrt(10.0))  # slope of a 5-sample quadratic: 1/√Σk²
-    return v, a, noise_v, max(STOP_SPEED_M_S, 3.0 * noise_L / h)
+    return v, a, _speed_noise(noise_L, h), max(STOP_SPEED_M_S, 3.0 * noise_L / h)
+
+
+def _speed_noise(noise_L: float, h: float) -> float:
+    """Noise [m/s] of :func:`reel_kinematics`'s speed from the length's noise [m] at sample
+    spacing ``h`` [s]: the slope of a 5-sample quadratic weighs the samples by k/Σk², 1/√10."""
+    return noise_L / (h * math.sqrt(10.0))
 
 
 def find_events(problem: FitProblem) -> Events:
@@ -190,9 +195,8 @@ def with_brief_stops(problem: FitProblem, events: Events) -> Events | None:
     # closely spaced brief stops inflate the point-to-point scatter of a moving reel
     rest = (v[1:-1] <= v_rest) & (v[:-2] <= v_rest) & (v[2:] <= v_rest)
     if rest.sum() >= MIN_REST_SAMPLES:
-        d2 = np.diff(problem.y["length"], 2)[rest]
-        noise_L = 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / math.sqrt(6.0)
-        noise_v = min(noise_v, noise_L / (float(np.median(np.diff(t))) * math.sqrt(10.0)))
+        noise_L = second_difference_noise(np.diff(problem.y["length"], 2)[rest])
+        noise_v = min(noise_v, _speed_noise(noise_L, float(np.median(np.diff(t)))))
     dips, _ = signal.find_peaks(-v, prominence=BRIEF_STOP_SIGMAS * noise_v)
     times = list(events.times)
     kinds = list(events.kinds)

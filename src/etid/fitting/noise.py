@@ -29,12 +29,20 @@ MAD_TO_SIGMA = 1.4826
 """Median absolute deviation → standard deviation of a Gaussian."""
 
 
+def second_difference_noise(d2: np.ndarray) -> float:
+    """Robust standard deviation of white noise from its second differences ``d2`` (their MAD
+    / √6; 0 for none): the point-to-point noise of :func:`noise_level`, for a chosen subset
+    of a signal's second differences."""
+    if not len(d2):
+        return 0.0
+    return float(MAD_TO_SIGMA * np.median(np.abs(d2 - np.median(d2))) / np.sqrt(6.0))
+
+
 def noise_level(y: np.ndarray, floor_fraction: float = 0.0) -> float:
     """Robust point-to-point noise of a signal (MAD of second differences / √6), floored at
     ``floor_fraction`` of the signal's range (and at 1e-12)."""
     y = np.asarray(y, float)
-    d2 = np.diff(y, 2)
-    hf = MAD_TO_SIGMA * np.median(np.abs(d2 - np.median(d2))) / np.sqrt(6.0) if len(d2) else 0.0
+    hf = second_difference_noise(np.diff(y, 2))
     span = float(np.ptp(y)) if len(y) else 0.0
     return float(max(hf, floor_fraction * span, 1e-12))
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from etid.constants import L_DOT_REEL
+from etid.constants import L_DOT_REEL, SPLIT_SUPPLY_LINE
 from etid.data.bursts import growing_fraction
 from etid.errors import EtidError
 from etid.fitting.problem import SIGNALS, FitProblem
@@ -62,7 +62,7 @@ def _compartment_volumes(problem: FitProblem, V_et: float) -> tuple[float, float
     """(V_C1, V_C2) [m³] with the tube's volume ``V_et`` (one compartment: all in C1)."""
     p = problem.base
     V1, V2 = physics.compartment_volumes(
-        p["Vhousing"], V_et, p["Vsupply_fraction"], problem.model_options.split == "supply_line"
+        p["Vhousing"], V_et, p["Vsupply_fraction"], problem.model_options.split == SPLIT_SUPPLY_LINE
     )
     if problem.model_options.compartments == 1:
         return V1 + V2, 0.0
@@ -143,7 +143,7 @@ def initial_states(
         A0 = X["V_et"][0] / max(X["L"][0], 1e-9) if X["L"][0] > 0 else 0.0
         X["V_et"] = X["V_et"][0] + A0 * (X["L"] - X["L"][0])
         P_meas = problem.y["pressure"] - values.get("P_offset", 0.0) + P_atm
-        sensed = "N2" if two and problem.model_options.split == "supply_line" else "N1"
+        sensed = "N2" if two and problem.model_options.split == SPLIT_SUPPLY_LINE else "N1"
         V = rows[:, exact.C_V2] if sensed == "N2" else rows[:, exact.C_V1]
         if not two:
             V = rows[:, exact.C_V1] + rows[:, exact.C_V2]
