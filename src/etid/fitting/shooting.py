@@ -151,6 +151,24 @@ def initial_states(
     return np.vstack([X[n] for n in model.state_names])
 
 
+def continuity_jacobian(F: ca.Function, offset: np.ndarray, scale: np.ndarray) -> ca.Function:
+    """(∂g/∂ξ, ∂g/∂q)(ξ, q, h) of one interval's scaled continuity defect g = F(x, q, h)/scale
+    at the scaled state ξ, x = offset + scale·ξ (SX; ``F``: the RK4 steps of an interval, as
+    :meth:`etid.model.smooth.SmoothModel.rk4_function` builds it). The next node's −ξ is
+    the identity's, added by the caller."""
+    nx, nq = F.size1_in(0), F.size1_in(1)
+    xi, q, h = ca.SX.sym("xi", nx), ca.SX.sym("q", nq), ca.SX.sym("h")
+    g = F(ca.DM(offset) + ca.DM(scale) * xi, q, h) / ca.DM(scale)
+    jac = ca.jacobian(g, ca.vertcat(xi, q))  # one graph for both blocks: shared sweeps
+    return ca.Function(
+        "continuity_jacobian",
+        [xi, q, h],
+        [jac[:, :nx], jac[:, nx:]],
+        ["xi", "q", "h"],
+        ["dg_dxi", "dg_dq"],
+    )
+
+
 class IterateRecorder(ca.Callback):
     """IPOPT iteration callback that keeps every iterate (x, f, constraint violation), so that
     a stage can return its best feasible iterate when a sharp stage wanders off."""
@@ -296,7 +314,29 @@ class ShootingNLP:
             g_hi.append(np.array([np.inf]))
 
         w_all = ca.vertcat(z, ca.vec(Xi))
-        nlp = {"x": w_all, "f": J, "g": ca.vertcat(*g_list), "p": z_ref}
+        g_all = ca.vertcat(*g_list)
+        nlp = {"x": w_all, "f": J, "g": g_all, "p": z_ref}
+        # the continuity constraints' Jacobian assembled from each interval's own (one SX
+        # Jacobian, mapped), instead of CasADi's forward sweeps through the map (one per colour
+        # of the columns, 2·nx + nz per interval): on tube1_t2's first stage 17 ms a call
+        # instead of 57, a start's 60 iterations 1.5 s instead of 4.0
+        Gx, Gq = continuity_jacobian(F, off, sc).map(N - 1, "thread", 2)(
+            Xi[:, :-1], ca.repmat(q, 1, N - 1), ca.DM(h).T
+        )
+        n_cont = model.nx * (N - 1)
+        jac_cont = ca.horzcat(
+            ca.mtimes(ca.vertcat(*ca.horzsplit(Gq, Gq.shape[1] // (N - 1))), ca.jacobian(q, z)),
+            ca.diagcat(*ca.horzsplit(Gx, model.nx)),
+            ca.MX(n_cont, model.nx),
+        ) - ca.horzcat(ca.DM(n_cont, nz + model.nx), ca.DM.eye(n_cont))
+        jac_g = ca.vertcat(
+            ca.jacobian(ca.vec(g_first), w_all),
+            jac_cont,
+            *[ca.jacobian(gi, w_all) for gi in g_list[2:]],
+        )
+        self.jac_g = ca.Function(
+            "nlp_jac_g", [w_all, z_ref], [g_all, jac_g], ["x", "p"], ["g", "jac_g_x"]
+        )
         # Gauss–Newton Hessian of the Lagrangian, 2·JᵀJ of the residuals (CasADi's sysid.py):
         # the continuity constraints' curvature is dropped, exact for a perfect fit.
         Je = ca.jacobian(e, w_all)
@@ -321,6 +361,7 @@ class ShootingNLP:
         }
         if hessian == "gauss-newton":
             opts["hess_lag"] = hess
+        opts["jac_g"] = self.jac_g
         self.g_lo = np.concatenate(g_lo)
         self.g_hi = np.concatenate(g_hi)
         self.recorder = IterateRecorder(w_all.shape[0], self.g_lo.size, nz, self.g_lo, self.g_hi)
