@@ -1,17 +1,18 @@
-"""The recovery benchmark's tables at today's code, from runs of parts of it.
+"""The recovery benchmark's tables combined from runs of parts of it, and every trial's
+worst ratio through the round's changes.
 
 Run from the repository root::
 
     python scripts/recovery_combine.py
 
 A change that touches only some kinds of trial (here: two compartments with the housing split)
-is measured by rerunning those trials (``bench_recovery.py --only ...``); the other trials'
-rows still stand. For each bounds setting this reads the listed row files in order (a trial in
+was measured by rerunning those trials (``bench_recovery.py --only ...``), the other trials'
+rows standing. For each bounds setting this reads the listed row files in order (a trial in
 a later file replaces its row from an earlier one), checks that all 30 trials are there once,
-writes ``benchmarks/results/recovery_<bounds>_combined.md`` and ``.csv`` and prints the
-summary: within 1.2× and 2× of the truth's RMSE on every signal, the verdicts, wall times;
-then the rerun trials' worst ratios at each commit of :data:`HISTORY` (the README's table of
-the housing-split trials).
+writes ``benchmarks/results/recovery_<bounds>_combined.md`` and ``.csv`` (the README's search
+D) and prints its summary: within 1.2× and 2× of the truth's RMSE on every signal, the
+verdicts, wall times; then every trial's worst ratio at each commit of :data:`HISTORY`, the
+last being all 30 trials rerun at one commit (the README's tables).
 """
 
 from __future__ import annotations
@@ -38,20 +39,26 @@ PARTS = {
 """Row files of each bounds setting, oldest first: v7 = commit 3bd67bb's search (every trial),
 v10 = the two-compartment housing-split trials rerun at commit a6afd7e (the multiple-shooting
 bounds per compartment, the brief-stop events, the best runs refined by their own switching);
-the other trials' fits do not pass through any of these."""
+the other trials' fits do not pass through any of these. (Search D of the README.)"""
 N_TRIALS = 30
+RERUN = "recovery_{bounds}_v11.csv"
+"""Every trial rerun at commit 28c058a (the multiple shooting's constraint Jacobian assembled
+per interval: the same matrix to rounding, so other IPOPT iterates and other proposals for
+the search); its own table is ``recovery_<bounds>_v11.md``, written by the benchmark."""
 
 HISTORY = {
     bounds: [
         ("before (3bd67bb)", PARTS[bounds][:-1]),
         ("1+2 (3fa5a29)", [f"recovery_{bounds}_v8r_housing.csv"]),
         ("1+2+3 (a6afd7e)", [PARTS[bounds][-1]]),
+        ("all rerun (28c058a)", [RERUN.format(bounds=bounds)]),
     ]
     for bounds in PARTS
 }
-"""The housing-split trials' worst ratios through the round's three changes (README: the
-multiple-shooting bounds per compartment, the brief-stop events, the own-switching
-refinement), each file rerun at the commit named."""
+"""Every trial's worst ratio through this round's changes (README: the multiple-shooting
+bounds per compartment, the brief-stop events, the own-switching refinement, each rerun on
+the housing-split trials; then all trials at the commit of the per-interval constraint
+Jacobian), each file run at the commit named."""
 
 
 def rows_of(names: list[str]) -> dict[str, pd.Series]:
@@ -114,7 +121,7 @@ def main() -> int:
         )
         print()
         if all((RESULTS / n).exists() for _, names in HISTORY[bounds] for n in names):
-            print(f"{bounds} bounds, the housing-split trials:")
+            print(f"{bounds} bounds, every trial through the round's changes:")
             print(history(bounds))
             print()
     return 0
