@@ -62,6 +62,8 @@ Jacobian), each file run at the commit named."""
 
 
 def rows_of(names: list[str]) -> dict[str, pd.Series]:
+    """Rows by trial from the result files ``names`` in order (a later file's row replaces an
+    earlier one's)."""
     rows: dict[str, pd.Series] = {}
     for name in names:
         for _, r in pd.read_csv(RESULTS / name).iterrows():
@@ -85,11 +87,11 @@ def history(bounds: str) -> str:
 
 
 def combine(bounds: str) -> pd.DataFrame:
-    rows: dict[str, pd.Series] = {}
-    for name in PARTS[bounds]:
-        for _, r in pd.read_csv(RESULTS / name).iterrows():
-            rows[r["trial"]] = r
-    df = pd.DataFrame(list(rows.values())).sort_values("trial").reset_index(drop=True)
+    df = (
+        pd.DataFrame(list(rows_of(PARTS[bounds]).values()))
+        .sort_values("trial")
+        .reset_index(drop=True)
+    )
     if len(df) != N_TRIALS:
         raise SystemExit(f"{bounds}: {len(df)} trials in {PARTS[bounds]}, expected {N_TRIALS}")
     return df

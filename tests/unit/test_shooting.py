@@ -48,8 +48,8 @@ def test_first_stage_starts_from_finite_constraints(compartments: int, split: st
 @pytest.mark.parametrize(("compartments", "split"), LAYOUTS)
 @pytest.mark.parametrize("stage", [0, 2])
 def test_constraint_jacobian_is_casadis_own(compartments: int, split: str, stage: int) -> None:
-    """The continuity constraints' Jacobian that IPOPT gets (each interval's by reverse mode,
-    assembled block by block, :func:`etid.fitting.shooting.continuity_jacobian`) has the
+    """The continuity constraints' Jacobian that IPOPT gets (one SX Jacobian of an interval,
+    mapped and assembled block by block, :func:`etid.fitting.shooting.continuity_jacobian`) has the
     sparsity and the values of CasADi's automatic Jacobian of the same constraints, at a
     random point within the bounds, for every layout and for the first stage and the sharpest
     (most RK4 substeps per interval)."""

@@ -318,14 +318,14 @@ class ShootingNLP:
         nlp = {"x": w_all, "f": J, "g": g_all, "p": z_ref}
         # the continuity constraints' Jacobian assembled from each interval's own (one SX
         # Jacobian, mapped), instead of CasADi's forward sweeps through the map (one per colour
-        # of the columns, 2·nx + nz per interval): on tube1_t2's first stage 17 ms a call
-        # instead of 57, a start's 60 iterations 1.5 s instead of 4.0
+        # of the columns, 2·nx + nz per interval): on tube1_t2's first stage 19 ms a call
+        # instead of 56 (benchmarks/probe_shooting_jacobian.py)
         Gx, Gq = continuity_jacobian(F, off, sc).map(N - 1, "thread", 2)(
             Xi[:, :-1], ca.repmat(q, 1, N - 1), ca.DM(h).T
         )
         n_cont = model.nx * (N - 1)
         jac_cont = ca.horzcat(
-            ca.mtimes(ca.vertcat(*ca.horzsplit(Gq, Gq.shape[1] // (N - 1))), ca.jacobian(q, z)),
+            ca.mtimes(ca.vertcat(*ca.horzsplit(Gq, q.shape[0])), ca.jacobian(q, z)),
             ca.diagcat(*ca.horzsplit(Gx, model.nx)),
             ca.MX(n_cont, model.nx),
         ) - ca.horzcat(ca.DM(n_cont, nz + model.nx), ca.DM.eye(n_cont))
