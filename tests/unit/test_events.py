@@ -10,7 +10,7 @@ from etid.fitting import events as ev
 from etid.fitting.objective import ExactObjective, Schedule
 from etid.fitting.options import FitOptions
 from etid.fitting.problem import FitProblem, base_parameter_set
-from etid.model import exact
+from etid.model import exact, physics
 from etid.model.options import preset
 from etid.parameter_sets import parameter_set
 from etid.synthetic import NoiseSpec, SyntheticSpec, truth_values, write_trial
@@ -92,6 +92,29 @@ def test_forced_objective_at_the_true_schedule_scores_the_free_run(synthetic):
     J_late = ExactObjective(problem, truth, names=[], schedule=Schedule(times + 0.02))(np.zeros(0))
     assert J_forced == pytest.approx(J_free, abs=1e-9)
     assert J_late > J_free + 0.05
+
+
+@pytest.mark.parametrize("kept_taper", [0.0, 2893.0, 20e3])
+def test_thresholds_are_read_whatever_taper_the_reading_starts_from(kept_taper):
+    """Drive pressures at a go, a stop and a go made by known thresholds near the crossover
+    lock (recovery wide 01's: the gap closes to the lock's band at L ≈ 0.68 m) are read back
+    to the pascal from any kept taper; from the kept taper alone the fit could end where a
+    trial taper locks the thresholds."""
+    true = {"PBA_static": 118176.0, "PHalt_dyn": 113402.0, "threshold_taper": 2893.0}
+    L0, lock = 0.0025, 0.0075
+    L = np.array([0.0025, 0.52, 0.52])
+    is_go = np.array([True, False, True])
+    P_drive = np.array(
+        [
+            physics.pressure_thresholds(x, L0, *true.values(), lock)[0 if go else 1]
+            for x, go in zip(L, is_go, strict=True)
+        ]
+    )
+    bounds = {"PBA_static": (95e3, 150e3), "PHalt_dyn": (61e3, 150e3), "threshold_taper": (0, 2e4)}
+    kept = {"PBA_static": 110e3, "PHalt_dyn": 105e3, "threshold_taper": kept_taper}
+    read = ev.read_thresholds(P_drive, L, is_go, kept, bounds, L0, lock)
+    for n, v in true.items():
+        assert read[n] == pytest.approx(v, abs=1.0), n
 
 
 BRIEF_TRUTH = {  # two compartments, housing split, lo friction: brief stops, then the end stop

@@ -129,3 +129,30 @@ def test_tasks_until_stops_where_the_loop_here_stops(stop_at: int, first: int) -
     assert here == [i + 1 for i in range(len(here))]
     assert done(here) or len(here) == 8
     assert not here or not done(here[:-1])  # it stopped at the first point it could
+
+
+def test_runs_take_their_starts_in_turn_from_each_variant():
+    """Forced J of different variants of the events do not rank the runs: the starts come in
+    turn from each variant, each variant's best first, the variant with the best J first."""
+    as_read, without_last = object(), object()
+    starts = [
+        optimum._Start(J, None, obj, None)
+        for J, obj in [(-5.0, as_read), (-4.0, as_read), (-3.0, without_last), (-6.0, as_read)]
+    ]
+    order = [(s.J, s.obj) for s in optimum._by_variant(starts)]
+    assert order == [(-6.0, as_read), (-3.0, without_last), (-5.0, as_read), (-4.0, as_read)]
+
+
+def test_a_variant_continues_at_least_min_refined_starts(problem_and_truth, monkeypatch):
+    """Two continued forced starts that agree end the continuation, but not before
+    ``min_refined`` of them (two may agree on a basin that is not the best). Every two agree
+    here (a tolerance wider than any difference of J), so the rule alone decides."""
+    problem, _ = problem_and_truth
+    monkeypatch.setattr(optimum, "FORCED_AGREE_TOL", 1e9)
+    events = optimum.ev.find_events(problem)
+    budget = {**SMALL, "screen_starts": 4, "refined_starts": 4}
+    counts = [
+        len(optimum._variant_starts(problem, problem.start_values(), events, b, 6)[1])
+        for b in ({**budget, "min_refined": 3}, {**budget, "min_refined": 1})
+    ]
+    assert counts == [3, 2]

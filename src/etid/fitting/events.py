@@ -279,14 +279,89 @@ def forced_refine(
     return J, u
 
 
+def _linear_reading(
+    free: list[str],
+    kept: Mapping[str, float],
+    P_drive: np.ndarray,
+    L: np.ndarray,
+    is_go: np.ndarray,
+) -> np.ndarray:
+    """The thresholds ``free`` read without the crossover lock: linear least squares of
+    PBA − taper·L = P at each go and PHalt + taper·L = P at each stop [Pa], the others at
+    their ``kept`` values."""
+    sign = np.where(is_go, -1.0, 1.0)
+    columns = {
+        "PBA_static": is_go.astype(float),
+        "PHalt_dyn": (~is_go).astype(float),
+        "threshold_taper": sign * L,
+    }
+    b = P_drive - sum(columns[n] * kept[n] for n in columns if n not in free)
+    A = np.column_stack([columns[n] for n in free])
+    return np.linalg.lstsq(A, b, rcond=None)[0]
+
+
+def read_thresholds(
+    P_drive: np.ndarray,
+    L: np.ndarray,
+    is_go: np.ndarray,
+    kept: Mapping[str, float],
+    bounds: Mapping[str, tuple[float, float]],
+    L0: float,
+    lock_fraction: float,
+) -> dict[str, float]:
+    """The thresholds named in ``bounds`` that switch the tip where a forced run switched it:
+    the drive pressure ``P_drive`` [Pa] at each switching event at length ``L`` [m] is the
+    break-away threshold at a go and the stop threshold at a stop
+    (:func:`etid.model.physics.pressure_thresholds`, with the crossover lock); the other
+    thresholds at their ``kept`` values. Robust least squares within ``bounds``, started from
+    the kept values and from the linear reading without the lock (:func:`_linear_reading`):
+    the lock's smooth step makes the fit non-convex, and once a trial taper locks the
+    thresholds their residuals no longer depend on it (recovery wide 01: from taper 0 the fit
+    stopped at residuals 0, 326, −301 Pa, a free-running J of −14.2; from the linear reading,
+    residuals 0 and J −28.0)."""
+    free = list(bounds)
+    out = dict(kept)
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        th = {**out, **dict(zip(free, x, strict=True))}
+        r = []
+        for P, LL, go in zip(P_drive, L, is_go, strict=True):
+            ba, st = physics.pressure_thresholds(
+                LL, L0, th["PBA_static"], th["PHalt_dyn"], th["threshold_taper"], lock_fraction
+            )
+            r.append((ba if go else st) - P)
+        return np.array(r)
+
+    lo = np.array([bounds[n][0] for n in free])
+    hi = np.array([bounds[n][1] for n in free])
+    x0 = np.clip([out[n] for n in free], lo, hi)
+    if "PBA_static" in free:
+        i = free.index("PBA_static")
+        x0[i] = np.clip(np.max(P_drive[is_go]), lo[i], hi[i])
+    if "PHalt_dyn" in free:
+        i = free.index("PHalt_dyn")
+        x0[i] = np.clip(np.min(P_drive[~is_go]), lo[i], hi[i])
+    linear = np.clip(_linear_reading(free, out, P_drive, L, is_go), lo, hi)
+    sol = min(
+        (
+            optimize.least_squares(
+                residual, x, bounds=(lo, hi), loss="soft_l1", f_scale=physics.SCALE_PRESSURE_PA
+            )
+            for x in (x0, linear)
+        ),
+        key=lambda r: r.cost,
+    )
+    return {n: float(x) for n, x in zip(free, sol.x, strict=True)}
+
+
 def thresholds_at_events(
     problem: FitProblem, values: Mapping[str, float], events: Events, dt: float | None = None
 ) -> dict[str, float]:
     """Thresholds from a forced run: its drive pressure at each switching time is the
     break-away threshold at a go and the stop threshold at a stop, at the length reached
     (:func:`etid.model.physics.pressure_thresholds`: P₂ = PBA − taper·L, P₁ = PHalt + taper·L,
-    with the crossover lock). Fitted by robust least squares within bounds; a threshold the
-    events do not show keeps its value (the stop threshold, without stops, is set below the
+    with the crossover lock), fitted by :func:`read_thresholds`; a threshold the events do
+    not show keeps its value (the stop threshold, without stops, is set below the
     drive pressure of the growth). The forced run is simulated at the step ``dt`` (default:
     the fit's)."""
     mo = problem.model_options
@@ -312,35 +387,8 @@ def thresholds_at_events(
         free = [n for n in free if n != "threshold_taper"]
     if not free:
         return {}
-
-    def residual(x: np.ndarray) -> np.ndarray:
-        th = dict(out)
-        th.update(zip(free, x, strict=True))
-        r = []
-        for P, LL, go in zip(P_drive, L, is_go, strict=True):
-            ba, st = physics.pressure_thresholds(
-                LL,
-                mo.L0_m,
-                th["PBA_static"],
-                th["PHalt_dyn"],
-                th["threshold_taper"],
-                mo.threshold_lock_fraction,
-            )
-            r.append((ba if go else st) - P)
-        return np.array(r)
-
-    lo = np.array([problem.bounds(n)[0] for n in free])
-    hi = np.array([problem.bounds(n)[1] for n in free])
-    x0 = np.clip([out[n] for n in free], lo, hi)
-    if "PBA_static" in free:
-        x0[free.index("PBA_static")] = np.clip(np.max(P_drive[is_go]), lo[0], hi[0])
-    if "PHalt_dyn" in free:
-        i = free.index("PHalt_dyn")
-        x0[i] = np.clip(np.min(P_drive[~is_go]), lo[i], hi[i])
-    sol = optimize.least_squares(
-        residual, x0, bounds=(lo, hi), loss="soft_l1", f_scale=physics.SCALE_PRESSURE_PA
-    )
-    out.update(zip(free, (float(x) for x in sol.x), strict=True))
+    bounds = {n: problem.bounds(n) for n in free}
+    out.update(read_thresholds(P_drive, L, is_go, out, bounds, mo.L0_m, mo.threshold_lock_fraction))
     if is_go.all() and "PHalt_dyn" in problem.free:
         growing = rows[len(toggles) :, exact.C_MODE] < 2
         if growing.any():

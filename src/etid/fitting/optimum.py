@@ -7,9 +7,10 @@ search, from its own random seed:
    times read off the reel, and the source, mechanics, start time and the switching times
    themselves are fitted by CMA-ES (the ``cma`` package) from a Latin hypercube of starts, the
    best few distinct ones continued (alternating with the switching times alone,
-   :func:`etid.fitting.events.forced_refine`) before the runs' starts are chosen. The
-   forced likelihood has no thresholds, so none of the free-running likelihood's narrow
-   basins (one per sequence of bursts).
+   :func:`etid.fitting.events.forced_refine`) before the runs' starts are chosen, in turn
+   from each variant of the events (:func:`_by_variant`). The forced likelihood has no
+   thresholds, so none of the free-running likelihood's narrow basins (one per sequence of
+   bursts).
 2. **Thresholds** from the forced run's drive pressure at its switching times, then searched
    alone by CMA-ES with the forced values held.
 3. **Local search**, free-running: CMA-ES with small steps (the basin of the optimum is a few
@@ -58,6 +59,10 @@ AGREE_TOL = 0.25
 5 % of the RMS of every signal)."""
 COARSE_DT_S = 5e-4
 """Step of the forced and threshold stages [s] (the fit's is 2.5e-4 s)."""
+SCREEN_DT_S = 1e-3
+"""Step of the forced screen's short runs [s]: they only rank the starts, and their ends are
+scored again at :data:`COARSE_DT_S` (on tube1_t4 the twelve ends rank the same at both steps,
+J within 0.02; ``benchmarks/probe_forced_starts.py``)."""
 
 Progress = Callable[[str], None]
 
@@ -130,6 +135,7 @@ class SearchResult:
 DEFAULT_BUDGET = {
     "screen_starts": 12,
     "refined_starts": 4,
+    "min_refined": 3,
     "screen_fevals": 800,
     "forced_fevals": 5000,
     "unseen_fevals": 800,
@@ -163,21 +169,28 @@ def _variant_starts(
     seed: int,
 ) -> tuple[list[tuple[float, np.ndarray]], list[tuple[float, np.ndarray]], int]:
     """The starts of one variant of the events (a task of :func:`_starts`): short forced runs
-    from a Latin hypercube, best first, the best distinct ones continued until two agree;
-    (screened, continued, simulations)."""
+    from a Latin hypercube at :data:`SCREEN_DT_S`, their ends scored at :data:`COARSE_DT_S`,
+    best first; the best distinct ones continued, at least ``budget["min_refined"]`` of them,
+    until two agree; (screened, continued, simulations)."""
     obj = ev.forced_objective(problem, start, events, COARSE_DT_S)
-    screened = ev.forced_screen(obj, budget["screen_starts"], budget["screen_fevals"], seed)
+    quick = ev.forced_objective(problem, start, events, SCREEN_DT_S)
+    ends = ev.forced_screen(quick, budget["screen_starts"], budget["screen_fevals"], seed)
+    scores = obj.batch([u for _, u in ends]) if ends else []
+    screened = sorted(zip(scores, (u for _, u in ends), strict=True), key=lambda x: x[0])
     # the best screened starts are continued before the runs are chosen: the screen's ranking
-    # is a poor guide to where a forced fit ends (different mechanics basins); once two
-    # continued starts agree on the best J, that basin is taken as found
+    # is a poor guide to where a forced fit ends (different mechanics basins, some a few
+    # tenths apart in J: two continued starts may agree on a basin that is not the best, e.g.
+    # recovery wide 01, −27.05 twice where the third ends at −28.06); once at least
+    # ``min_refined`` are continued and two agree on the best J, that basin is taken as found
     chosen = _distinct([_Start(J, u, obj, events) for J, u in screened], budget["refined_starts"])
     refined: list[tuple[float, np.ndarray]] = []
     for i, s in enumerate(chosen):
         refined.append(ev.forced_refine(obj, s.u, budget["forced_fevals"], seed + 31 * i))
         J_best = min(J for J, _ in refined)
-        if sum(1 for J, _ in refined if J - J_best <= FORCED_AGREE_TOL) >= 2:
+        agree = sum(1 for J, _ in refined if J - J_best <= FORCED_AGREE_TOL)
+        if agree >= 2 and len(refined) >= budget["min_refined"]:
             break
-    return screened, refined, obj.nfev
+    return screened, refined, obj.nfev + quick.nfev
 
 
 def _starts(
@@ -219,6 +232,23 @@ def _free_starts(
     J, U, nfev = prepared.free_screen.result()
     obj = ExactObjective(problem, start, dt=COARSE_DT_S)
     return [_Start(float(J[i]), U[i], obj, None) for i in np.argsort(J)], nfev
+
+
+def _by_variant(starts: Sequence[_Start]) -> list[_Start]:
+    """The starts taken in turn from each variant of the events (each variant's best first,
+    the variants in the order of their best J): forced J of different variants do not rank
+    the runs, since the variants constrain the tip differently. The events as read stop the
+    tip where the data's tip stops, the variant without the last stop leaves that stop to
+    the end stop, so the first may fit better forced and still have no thresholds that
+    reproduce it (recovery wide 01: forced −28.0 against −27.97, free-running −21.6 against
+    −28.0)."""
+    groups: dict[int, list[_Start]] = {}
+    for s in sorted(starts, key=lambda s: s.J):
+        groups.setdefault(id(s.obj), []).append(s)
+    out: list[_Start] = []
+    for k in range(max((len(g) for g in groups.values()), default=0)):
+        out.extend(g[k] for g in groups.values() if k < len(g))
+    return out
 
 
 def _distinct(starts: Sequence[_Start], n: int, min_dist: float = 0.05) -> list[_Start]:
@@ -420,7 +450,8 @@ def search(
     tasks: Tasks | None = None,
     prepared: Prepared | None = None,
 ) -> SearchResult:
-    """Forced runs from the ``n_runs`` best distinct starts (:func:`_starts`), one more while
+    """Forced runs from ``n_runs`` distinct starts (:func:`_starts`, taken in turn from each
+    variant of the events, each variant's best first: :func:`_by_variant`), one more while
     fewer than two agree (up to twice as many), and :data:`N_FREE_RUNS` free-running runs
     (:func:`_free_starts`); the best point of any run, or of the ``proposals`` (e.g. a
     multiple-shooting fit), finished by :func:`unseen_search` and a last local search. Without
@@ -463,7 +494,7 @@ def search(
     def enough(done: Sequence[RunResult]) -> bool:
         return len(done) >= n_runs and _n_agree(done, min(r.J for r in done)) >= 2
 
-    forced = _distinct(starts, 2 * n_runs)
+    forced = _distinct(_by_variant(starts), 2 * n_runs)
     record(
         forced,
         tasks.until(
