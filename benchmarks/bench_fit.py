@@ -1,11 +1,12 @@
 """Benchmark: wall time of `etid fit` for one trial and for the nine May 2024 trials.
 
 Run from the repository root: ``python benchmarks/bench_fit.py`` (``--one-only`` skips the
-batch). Fits go to a temporary folder (the committed ``fits/`` are untouched), with the default
-options and ``--force`` semantics. The one trial is the user's command, ``etid fit --trial ID
---force`` in a fresh process (start-up, fit, figure and JSON), with its default ``--jobs`` (one
-worker process per core for the independent starts and runs) and again with ``--jobs 1`` (all
-in one process; the same result). Prints a markdown table and writes ``results/fit.txt``.
+batch). Fits go to a temporary folder (the committed ``fits/`` are untouched; ``--keep DIR``
+keeps the batch's), with the default options and ``--force`` semantics. The one trial is the
+user's command, ``etid fit --trial ID --force`` in a fresh process (start-up, fit, figure and
+JSON), with its default ``--jobs`` (one worker process per core for the independent starts and
+runs) and again with ``--jobs 1`` (all in one process; the same result). Prints a markdown
+table and writes ``results/fit.txt``.
 Targets (issue 3): one trial ≤ 60 s on 2 cores (aim 20 s), all nine ≤ 5 min.
 """
 
@@ -38,6 +39,11 @@ def main() -> None:
     ap.add_argument("--trial", default="tube1_t2")
     ap.add_argument("--one-only", action="store_true")
     ap.add_argument("--no-save", action="store_true")
+    ap.add_argument(
+        "--keep",
+        type=Path,
+        help="write the batch's fits into this folder (default: a temporary one, removed)",
+    )
     args = ap.parse_args()
 
     from etid import __version__
@@ -66,7 +72,11 @@ def main() -> None:
         if not args.one_only:
             t0 = time.perf_counter()
             summary = fit_many(
-                list(MAY), FitOptions(), out_dir=out / "batch", force=True, jobs=os.cpu_count()
+                list(MAY),
+                FitOptions(),
+                out_dir=args.keep or out / "batch",
+                force=True,
+                jobs=os.cpu_count(),
             )
             batch = time.perf_counter() - t0
             lines.append(

@@ -9,10 +9,10 @@ screen's ranking predicts where a continued forced fit ends.
 are used). For each variant of the events (as read; without the last stop where there is one):
 the forced screen (:func:`etid.fitting.events.forced_screen`) at
 :data:`etid.fitting.optimum.COARSE_DT_S` and at :data:`etid.fitting.optimum.SCREEN_DT_S`, its
-wall time and its ends scored at the coarse step; then the ``--continue`` best ends of the
-coarse screen, each continued by :func:`etid.fitting.events.forced_refine` at the search's
-budget, with the best J after 1000, 2000, 3000 and 5000 simulations and at the end, and the
-drag and brake they end at.
+wall time, and its ends' J at its own step and at the coarse step, in the same order; then the
+``--continue`` best ends of the coarse screen, each continued by
+:func:`etid.fitting.events.forced_refine` at the search's budget, with the best J after 1000,
+2000, 3000 and 5000 simulations and at the end, and the drag and brake they end at.
 """
 
 from __future__ import annotations
@@ -98,8 +98,12 @@ def main(argv: list[str] | None = None) -> int:
             wall = time.perf_counter() - t0
             scored = obj.batch([u for _, u in ends[dt]])
             print(
-                f"  screen at {dt * 1e3:g} ms: {wall:.1f} s; ends scored at "
-                f"{om.COARSE_DT_S * 1e3:g} ms: " + " ".join(f"{J:.2f}" for J in sorted(scored))
+                f"  screen at {dt * 1e3:g} ms ({wall:.1f} s), its ends best first: J at "
+                f"{dt * 1e3:g} ms " + " ".join(f"{J:.2f}" for J, _ in ends[dt])
+            )
+            print(
+                f"    the same ends at {om.COARSE_DT_S * 1e3:g} ms "
+                + " ".join(f"{J:.2f}" for J in scored)
             )
         print(f"  continued (J at {', '.join(map(str, CHECKPOINTS))} simulations → end):")
         for i, (J, u) in enumerate(ends[om.COARSE_DT_S][: args.n_continue]):

@@ -41,24 +41,28 @@ v10 = the two-compartment housing-split trials rerun at commit a6afd7e (the mult
 bounds per compartment, the brief-stop events, the best runs refined by their own switching);
 the other trials' fits do not pass through any of these. (Search D of the README.)"""
 N_TRIALS = 30
-RERUN = "recovery_{bounds}_v11.csv"
-"""Every trial rerun at commit 28c058a (the multiple shooting's constraint Jacobian assembled
-per interval: the same matrix to rounding, so other IPOPT iterates and other proposals for
-the search); its own table is ``recovery_<bounds>_v11.md``, written by the benchmark."""
+RERUN = "recovery_{bounds}_v12.csv"
+"""Every trial rerun at commit 0a54507 (the thresholds read also from the linear reading
+without the crossover lock, the runs' starts in turn from each variant of the events, at least
+three forced starts continued per variant); its own table is ``recovery_<bounds>_v12.md``,
+written by the benchmark. The rerun before it, at commit 28c058a (the multiple shooting's
+constraint Jacobian assembled per interval), is ``recovery_<bounds>_v11``."""
 
 HISTORY = {
     bounds: [
         ("before (3bd67bb)", PARTS[bounds][:-1]),
         ("1+2 (3fa5a29)", [f"recovery_{bounds}_v8r_housing.csv"]),
         ("1+2+3 (a6afd7e)", [PARTS[bounds][-1]]),
-        ("all rerun (28c058a)", [RERUN.format(bounds=bounds)]),
+        ("all rerun (28c058a)", [f"recovery_{bounds}_v11.csv"]),
+        ("all rerun (0a54507)", [RERUN.format(bounds=bounds)]),
     ]
     for bounds in PARTS
 }
 """Every trial's worst ratio through this round's changes (README: the multiple-shooting
 bounds per compartment, the brief-stop events, the own-switching refinement, each rerun on
 the housing-split trials; then all trials at the commit of the per-interval constraint
-Jacobian), each file run at the commit named."""
+Jacobian, and at the commit of the threshold reading's linear start), each file run at the
+commit named."""
 
 
 def rows_of(names: list[str]) -> dict[str, pd.Series]:
