@@ -180,8 +180,9 @@ def _variant_starts(
     # the best screened starts are continued before the runs are chosen: the screen's ranking
     # is a poor guide to where a forced fit ends (different mechanics basins, some a few
     # tenths apart in J: two continued starts may agree on a basin that is not the best, e.g.
-    # recovery wide 01, −27.05 twice where the third ends at −28.06); once at least
-    # ``min_refined`` are continued and two agree on the best J, that basin is taken as found
+    # recovery wide 01 with seed 11, −27.03 and −27.07 where the third ends at −28.06); once
+    # at least ``min_refined`` are continued and two agree on the best J, that basin is taken
+    # as found
     chosen = _distinct([_Start(J, u, obj, events) for J, u in screened], budget["refined_starts"])
     refined: list[tuple[float, np.ndarray]] = []
     for i, s in enumerate(chosen):
@@ -239,9 +240,10 @@ def _by_variant(starts: Sequence[_Start]) -> list[_Start]:
     the variants in the order of their best J): forced J of different variants do not rank
     the runs, since the variants constrain the tip differently. The events as read stop the
     tip where the data's tip stops, the variant without the last stop leaves that stop to
-    the end stop, so the first may fit better forced and still have no thresholds that
-    reproduce it (recovery wide 01: forced −28.0 against −27.97, free-running −21.6 against
-    −28.0)."""
+    the end stop, so a variant may fit better forced and still have no thresholds that
+    reproduce it. Measured only together with the other changes of commit 0a54507 (README,
+    recovery ``_v12``); on wide 16 it sent three of six forced runs to a variant whose forced
+    fits end near J −15 (the best −23.45)."""
     groups: dict[int, list[_Start]] = {}
     for s in sorted(starts, key=lambda s: s.J):
         groups.setdefault(id(s.obj), []).append(s)
