@@ -27,11 +27,16 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
 from etid.fitting.options import DEFAULT_FREE
+
+if TYPE_CHECKING:
+    from etid.fitting.problem import FitProblem
+    from etid.fitting.result import FitResult
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "out" / "recovery"
@@ -123,6 +128,23 @@ def draw_trial(rng: np.random.Generator, bounds: str, index: int):
             )
             return spec, bursts
     raise RuntimeError("no bursting truth found in 4000 draws")
+
+
+def load_recovery_trial(stem: Path, fit: Path) -> tuple[FitProblem, dict[str, float], FitResult]:
+    """A trial as this benchmark wrote it (``stem`` .csv, .toml and .truth.json) and its
+    saved fit: (the problem of the fit's options with the truth's model options, the truth's
+    values, the fit's :class:`~etid.fitting.result.FitResult`), for the probes that replay
+    parts of a fit on one trial."""
+    from etid.data import read_recording
+    from etid.fitting.options import FitOptions
+    from etid.fitting.result import FitResult
+    from etid.fitting.truth import truth_problem
+
+    trial = read_recording(stem.with_suffix(".csv"), rig=stem.with_suffix(".toml"))
+    result = FitResult.load(fit)
+    opts = FitOptions.from_dict(result.fit_options)
+    problem, truth = truth_problem(trial, stem.with_suffix(".truth.json"), opts)
+    return problem, truth, result
 
 
 def fit_one(job: dict) -> dict:

@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_recovery import load_recovery_trial
 
 from etid.fitting import events as ev
 from etid.fitting import optimum as om
@@ -37,15 +38,7 @@ def _problem(trial: str, fit: Path | None) -> FitProblem:
         from etid.trials import load_trial
 
         return make_problem(load_trial(trial), FitOptions())
-    from etid.data import read_recording
-    from etid.fitting.result import FitResult
-    from etid.fitting.truth import truth_problem
-
-    stem = Path(trial)
-    data = read_recording(stem.with_suffix(".csv"), rig=stem.with_suffix(".toml"))
-    opts = FitOptions.from_dict(FitResult.load(fit).fit_options)
-    tp, _ = truth_problem(data, stem.with_suffix(".truth.json"), opts)
-    return FitProblem(data, opts, tp.model_options, tp.base)
+    return load_recovery_trial(Path(trial), fit)[0]
 
 
 def _continued(obj: ExactObjective, u: np.ndarray, seed: int) -> str:

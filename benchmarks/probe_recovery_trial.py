@@ -15,15 +15,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from etid.data import read_recording
+from bench_recovery import load_recovery_trial
+
 from etid.fitting import events as ev
 from etid.fitting.cmaes import cmaes, local_search
 from etid.fitting.objective import ExactObjective
 from etid.fitting.optimum import COARSE_DT_S
-from etid.fitting.options import FitOptions
-from etid.fitting.problem import FitProblem
-from etid.fitting.result import FitResult
-from etid.fitting.truth import truth_problem
 
 SWAPS = (
     ("Lmax",),
@@ -41,12 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("fit", type=Path, help="the trial's saved fit (JSON)")
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args(argv)
-    stem = args.stem
-    trial = read_recording(stem.with_suffix(".csv"), rig=stem.with_suffix(".toml"))
-    res = FitResult.load(args.fit)
-    opts = FitOptions.from_dict(res.fit_options)
-    tp, truth = truth_problem(trial, stem.with_suffix(".truth.json"), opts)
-    problem = FitProblem(trial, opts, tp.model_options, tp.base)
+    problem, truth, res = load_recovery_trial(args.stem, args.fit)
     fit = {**truth, **res.parameters, **res.nuisance}
     fine = ExactObjective(problem, truth)
     J_truth, _ = fine.full_values(truth)

@@ -19,14 +19,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from etid.data import read_recording
+from bench_recovery import load_recovery_trial
+
 from etid.fitting import events as ev
 from etid.fitting import optimum as om
 from etid.fitting.objective import ExactObjective
-from etid.fitting.options import FitOptions
-from etid.fitting.problem import FitProblem
-from etid.fitting.result import FitResult
-from etid.fitting.truth import truth_problem
 
 MECHANICS = ("Psource", "Kdrag", "K2drag", "Tau_coulomb", "Lmax", "t_start")
 
@@ -43,11 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("fit", type=Path, help="the trial's saved fit (JSON): its options are used")
     ap.add_argument("--seed", type=int, default=11, help="seed of the forced starts and runs")
     args = ap.parse_args(argv)
-    stem = args.stem
-    trial = read_recording(stem.with_suffix(".csv"), rig=stem.with_suffix(".toml"))
-    opts = FitOptions.from_dict(FitResult.load(args.fit).fit_options)
-    tp, truth = truth_problem(trial, stem.with_suffix(".truth.json"), opts)
-    problem = FitProblem(trial, opts, tp.model_options, tp.base)
+    problem, truth, _ = load_recovery_trial(args.stem, args.fit)
     J_truth, _ = ExactObjective(problem, truth).full_values(truth)
     print(f"truth: free-running J {J_truth:.3f} at the fit's step; {_show(truth)}")
 

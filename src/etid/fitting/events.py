@@ -279,27 +279,6 @@ def forced_refine(
     return J, u
 
 
-def _linear_reading(
-    free: list[str],
-    kept: Mapping[str, float],
-    P_drive: np.ndarray,
-    L: np.ndarray,
-    is_go: np.ndarray,
-) -> np.ndarray:
-    """The thresholds ``free`` read without the crossover lock: linear least squares of
-    PBA − taper·L = P at each go and PHalt + taper·L = P at each stop [Pa], the others at
-    their ``kept`` values."""
-    sign = np.where(is_go, -1.0, 1.0)
-    columns = {
-        "PBA_static": is_go.astype(float),
-        "PHalt_dyn": (~is_go).astype(float),
-        "threshold_taper": sign * L,
-    }
-    b = P_drive - sum(columns[n] * kept[n] for n in columns if n not in free)
-    A = np.column_stack([columns[n] for n in free])
-    return np.linalg.lstsq(A, b, rcond=None)[0]
-
-
 def read_thresholds(
     P_drive: np.ndarray,
     L: np.ndarray,
@@ -314,38 +293,48 @@ def read_thresholds(
     break-away threshold at a go and the stop threshold at a stop
     (:func:`etid.model.physics.pressure_thresholds`, with the crossover lock); the other
     thresholds at their ``kept`` values. Robust least squares within ``bounds``, started from
-    the kept values and from the linear reading without the lock (:func:`_linear_reading`):
-    the lock's smooth step makes the fit non-convex, and once a trial taper locks the
-    thresholds their residuals no longer depend on it (recovery wide 01: from taper 0 the fit
+    the kept values and from the linear reading: the same law without the lock is affine in
+    the thresholds, so its least squares is solved exactly. The lock's smooth step makes the
+    fit non-convex, and once a trial taper locks the thresholds their residuals no longer
+    depend on it (recovery wide 01, an ad-hoc probe at 0a54507's parent: from taper 0 the fit
     stopped at residuals 0, 326, −301 Pa, a free-running J of −14.2; from the linear reading,
     residuals 0 and J −28.0)."""
     free = list(bounds)
-    out = dict(kept)
 
-    def residual(x: np.ndarray) -> np.ndarray:
-        th = {**out, **dict(zip(free, x, strict=True))}
-        r = []
-        for P, LL, go in zip(P_drive, L, is_go, strict=True):
-            ba, st = physics.pressure_thresholds(
-                LL, L0, th["PBA_static"], th["PHalt_dyn"], th["threshold_taper"], lock_fraction
-            )
-            r.append((ba if go else st) - P)
-        return np.array(r)
+    def at_events(x: np.ndarray, lock: float) -> np.ndarray:
+        """Each event's threshold [Pa] with the free thresholds at ``x``."""
+        th = {**kept, **dict(zip(free, x, strict=True))}
+        return np.array(
+            [
+                physics.pressure_thresholds(
+                    LL, L0, th["PBA_static"], th["PHalt_dyn"], th["threshold_taper"], lock
+                )[0 if go else 1]
+                for LL, go in zip(L, is_go, strict=True)
+            ]
+        )
 
     lo = np.array([bounds[n][0] for n in free])
     hi = np.array([bounds[n][1] for n in free])
-    x0 = np.clip([out[n] for n in free], lo, hi)
+    x0 = np.clip([kept[n] for n in free], lo, hi)
     if "PBA_static" in free:
         i = free.index("PBA_static")
         x0[i] = np.clip(np.max(P_drive[is_go]), lo[i], hi[i])
     if "PHalt_dyn" in free:
         i = free.index("PHalt_dyn")
         x0[i] = np.clip(np.min(P_drive[~is_go]), lo[i], hi[i])
-    linear = np.clip(_linear_reading(free, out, P_drive, L, is_go), lo, hi)
+    # without the lock the law is affine: its columns are the unit thresholds' contributions
+    zero = np.zeros(len(free))
+    base = at_events(zero, 0.0)
+    A = np.column_stack([at_events(e, 0.0) - base for e in np.eye(len(free))])
+    linear = np.clip(np.linalg.lstsq(A, P_drive - base, rcond=None)[0], lo, hi)
     sol = min(
         (
             optimize.least_squares(
-                residual, x, bounds=(lo, hi), loss="soft_l1", f_scale=physics.SCALE_PRESSURE_PA
+                lambda x: at_events(x, lock_fraction) - P_drive,
+                x,
+                bounds=(lo, hi),
+                loss="soft_l1",
+                f_scale=physics.SCALE_PRESSURE_PA,
             )
             for x in (x0, linear)
         ),
