@@ -18,6 +18,8 @@ from contextlib import contextmanager
 from multiprocessing import get_context
 from typing import Any, Generic, TypeVar
 
+from threadpoolctl import threadpool_limits
+
 R = TypeVar("R")
 
 
@@ -27,15 +29,30 @@ def _init(setup: Callable[[], None] | None) -> None:
         setup()
 
 
-def one_numba_thread() -> None:
-    """A worker's ``setup`` when the parallelism is over tasks: numba's parallel loops use one
-    thread per worker process, so two workers do not each start a thread per core."""
+def one_thread_each() -> None:
+    """A worker's ``setup`` when the parallelism is over tasks: numba's parallel loops and the
+    BLAS under numpy's linear algebra (:func:`serial_blas`) use one thread per worker process,
+    so two workers do not each start a thread per core."""
     try:
         import numba
 
         numba.set_num_threads(1)
     except (ImportError, ValueError):
         pass
+    serial_blas()
+
+
+def serial_blas() -> threadpool_limits:
+    """Limit the BLAS under numpy (OpenBLAS) to one thread, in this process; as a context
+    manager, for the ``with`` block only. The global search's CMA-ES updates its covariance
+    with small eigendecompositions (a few tens of coordinates) once per generation; threaded,
+    OpenBLAS's idle threads spin and take the core from the other process of a batch: one
+    tube1_t4 forced fit (``forced_refine``, 4524 simulations) took 4.9 s alone with two BLAS
+    threads, 10.8 s with two such processes side by side, and 3.9–4.0 s side by side with
+    one thread each (the same J to the last digit)."""
+    import numpy  # noqa: F401  (only a BLAS already loaded can be limited)
+
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 @contextmanager
@@ -157,11 +174,11 @@ def default_jobs(limit: int, jobs: int | None = None) -> int:
 @contextmanager
 def tasks(jobs: int) -> Iterator[Tasks]:
     """:class:`Tasks` in this process (``jobs`` = 1) or in a pool of ``jobs`` workers (numba
-    with one thread each, :func:`one_numba_thread`)."""
+    and BLAS with one thread each, :func:`one_thread_each`)."""
     if jobs <= 1:
         yield Tasks()
         return
-    with process_pool(jobs, one_numba_thread) as pool:
+    with process_pool(jobs, one_thread_each) as pool:
         yield Tasks(pool, jobs)
 
 

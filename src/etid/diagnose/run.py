@@ -28,7 +28,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from etid._io import code_version
-from etid._pool import default_jobs, one_numba_thread, process_pool
+from etid._pool import default_jobs, one_thread_each, process_pool
 from etid.constants import DEMO_TRIAL, KIND_EVERSION, PA_PER_PSI
 from etid.data import Trial, find_bursts, threshold_estimates
 from etid.diagnose.effects import LIBRARY
@@ -439,7 +439,7 @@ def diagnose(
     rounds: list[list[Score]] = []
     selected: list[dict[str, Any]] = []
     n_jobs = settings.jobs or default_jobs(2)
-    workers = process_pool(n_jobs, one_numba_thread) if n_jobs > 1 else nullcontext(None)
+    workers = process_pool(n_jobs, one_thread_each) if n_jobs > 1 else nullcontext(None)
     sib_problem = (
         problem_for(sibling, settings) if sibling is not None and settings.transfer else None
     )

@@ -28,7 +28,7 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from etid._io import check_writable, code_version, read_json
-from etid._pool import default_jobs, process_pool
+from etid._pool import default_jobs, one_thread_each, process_pool
 from etid.constants import KIND_EVERSION
 from etid.errors import EtidError
 from etid.fitting.options import FitOptions
@@ -261,10 +261,12 @@ def failed_row(trial_id: str, message: str, wall_time_s: float = float("nan")) -
 
 
 def _worker_setup() -> None:
-    """Local workers log warnings as the command line does."""
+    """Local workers log warnings as the command line does, and run numba and BLAS in one
+    thread each (:func:`etid._pool.one_thread_each`: the parallelism is over trials)."""
     from etid.cli_common import configure_logging
 
     configure_logging(quiet=True)
+    one_thread_each()
 
 
 def run_tasks(

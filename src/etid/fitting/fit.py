@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from etid._io import code_version
-from etid._pool import Tasks
+from etid._pool import Tasks, serial_blas
 from etid._pool import tasks as pool_tasks
 from etid.constants import KIND_EVERSION, PRESET_EVTMOD
 from etid.errors import EtidError
@@ -389,8 +389,8 @@ def fit(
 ) -> FitResult:
     """Fit a problem and validate it on the exact simulator (see the module docstring).
     ``jobs`` > 1: the independent starts and runs in that many worker processes (the same
-    result, sooner)."""
-    with pool_tasks(jobs) as tasks:
+    result, sooner). BLAS runs in one thread here (:func:`etid._pool.serial_blas`)."""
+    with serial_blas(), pool_tasks(jobs) as tasks:
         run = run_fit(problem, progress, tasks)
     final = run.final
     values = {n: final[n] for n in problem.free}

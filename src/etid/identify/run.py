@@ -30,7 +30,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from etid._io import code_version
-from etid._pool import default_jobs, one_numba_thread, process_pool
+from etid._pool import default_jobs, one_thread_each, process_pool
 from etid.errors import EtidError
 from etid.fitting.problem import FitProblem, problem_from_result
 from etid.fitting.result import FitResult
@@ -395,7 +395,7 @@ def _run_profiles(
                     finished(fut.result())
                     bar.update()
         elif n_jobs > 1:
-            with process_pool(n_jobs, one_numba_thread) as pool:
+            with process_pool(n_jobs, one_thread_each) as pool:
                 futures = [pool.submit(_profile_task, *t) for t in tasks]
                 for fut in as_completed(futures):
                     finished(fut.result())
