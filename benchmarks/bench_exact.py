@@ -74,6 +74,24 @@ def time_runs(fn, repeats: int) -> np.ndarray:
     return out
 
 
+def kernel_ns_per_step(repeats: int = 200) -> float:
+    """The kernel's median time per step [ns] on the golden set (the first row of this
+    benchmark's table): a gauge of the machine's speed for the other benchmarks."""
+    ps, _ = load_set()
+    opts = ps.options("evtmod")
+    n = n_steps_for(T_END_S, DT_S)
+    rec = recorded_steps(n, DT_S, RECORD_EVERY)
+    p = np.ascontiguousarray(ps.model_vector())
+    o = opts.encoded()
+    L_tab, R_tab = opts.radius_arrays()
+    out = np.zeros((len(rec), exact.N_COLUMNS))
+    exact._run(p, o, L_tab, R_tab, DT_S, n, rec, out, exact.NO_SCHEDULE, 0)
+    t = time_runs(
+        lambda: exact._run(p, o, L_tab, R_tab, DT_S, n, rec, out, exact.NO_SCHEDULE, 0), repeats
+    )
+    return float(np.median(t)) * 1e9 / n
+
+
 def batch_sets(ps: ParameterSet, n: int, seed: int = 0) -> list[ParameterSet]:
     """n variants of ``ps``: free parameters drawn inside Table 1's bounds."""
     rng = np.random.default_rng(seed)
@@ -104,7 +122,7 @@ def main(argv: list[str] | None = None) -> str:
 
     # warm-up: compile (or load from numba's cache) and touch every code path once
     t0 = time.perf_counter()
-    exact._run(p, o, L_tab, R_tab, DT_S, n, rec, out)
+    exact._run(p, o, L_tab, R_tab, DT_S, n, rec, out, exact.NO_SCHEDULE, 0)
     first_s = time.perf_counter() - t0
     simulate(ps, t_end=T_END_S, dt=DT_S, record_every=RECORD_EVERY)
     sets = batch_sets(ps, BATCH_SIZE)
@@ -112,7 +130,8 @@ def main(argv: list[str] | None = None) -> str:
 
     timings = {
         "kernel (`exact._run`)": time_runs(
-            lambda: exact._run(p, o, L_tab, R_tab, DT_S, n, rec, out), args.repeats
+            lambda: exact._run(p, o, L_tab, R_tab, DT_S, n, rec, out, exact.NO_SCHEDULE, 0),
+            args.repeats,
         ),
         "`exact.run`": time_runs(lambda: exact.run(p, opts, DT_S, n, rec), args.repeats),
         "`etid.simulate`": time_runs(

@@ -21,6 +21,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench_exact import kernel_ns_per_step
+
 MAY = (
     "tube1_t1",
     "tube1_t2",
@@ -53,6 +55,7 @@ def main() -> None:
     from etid.simulate import simulate
 
     simulate(parameter_set("demo"), t_end=0.1)  # numba: load or compile the kernel first
+    gauge = [kernel_ns_per_step()]  # the machine's speed, before and after (bench_exact.py)
     lines = ["# fit benchmark", ""]
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
@@ -88,7 +91,11 @@ def main() -> None:
                 "per trial (fit only, in the batch): "
                 + ", ".join(f"{r.trial} {r.wall_time_s:.0f} s" for r in summary.itertuples())
             )
+    gauge.append(kernel_ns_per_step())
     lines += [
+        "",
+        "machine speed: the exact kernel's time per step on the golden set (`bench_exact.py`'s "
+        f"first row), {gauge[0]:.1f} ns before and {gauge[1]:.1f} ns after",
         "",
         f"environment: {platform.processor() or platform.machine()}, "
         f"{os.cpu_count()} logical CPUs; Python {platform.python_version()}; "
