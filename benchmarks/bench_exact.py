@@ -30,6 +30,7 @@ import json
 import resource
 import time
 import tracemalloc
+from collections.abc import Callable
 from pathlib import Path
 
 import numba
@@ -74,10 +75,9 @@ def time_runs(fn, repeats: int) -> np.ndarray:
     return out
 
 
-def kernel_ns_per_step(repeats: int = 200) -> float:
-    """The kernel's median time per step [ns] on the golden set (the first row of this
-    benchmark's table): a gauge of the machine's speed for the other benchmarks."""
-    ps, _ = load_set()
+def kernel_call(ps: ParameterSet) -> tuple[Callable[[], int], int]:
+    """One call of the kernel on ``ps`` as this benchmark times it (8 s at ``DT_S``, every
+    ``RECORD_EVERY``-th step recorded), and its number of steps."""
     opts = ps.options("evtmod")
     n = n_steps_for(T_END_S, DT_S)
     rec = recorded_steps(n, DT_S, RECORD_EVERY)
@@ -85,11 +85,15 @@ def kernel_ns_per_step(repeats: int = 200) -> float:
     o = opts.encoded()
     L_tab, R_tab = opts.radius_arrays()
     out = np.zeros((len(rec), exact.N_COLUMNS))
-    exact._run(p, o, L_tab, R_tab, DT_S, n, rec, out, exact.NO_SCHEDULE, 0)
-    t = time_runs(
-        lambda: exact._run(p, o, L_tab, R_tab, DT_S, n, rec, out, exact.NO_SCHEDULE, 0), repeats
-    )
-    return float(np.median(t)) * 1e9 / n
+    return lambda: exact._run(p, o, L_tab, R_tab, DT_S, n, rec, out, exact.NO_SCHEDULE, 0), n
+
+
+def kernel_ns_per_step(repeats: int = 200) -> float:
+    """The kernel's median time per step [ns] on the golden set (the first row of this
+    benchmark's table): a gauge of the machine's speed for the other benchmarks."""
+    run, n = kernel_call(load_set()[0])
+    run()
+    return float(np.median(time_runs(run, repeats))) * 1e9 / n
 
 
 def batch_sets(ps: ParameterSet, n: int, seed: int = 0) -> list[ParameterSet]:
@@ -113,26 +117,20 @@ def main(argv: list[str] | None = None) -> str:
 
     ps, label = load_set()
     opts = ps.options("evtmod")
-    n = n_steps_for(T_END_S, DT_S)
+    kernel, n = kernel_call(ps)
     rec = recorded_steps(n, DT_S, RECORD_EVERY)
     p = np.ascontiguousarray(ps.model_vector())
-    o = opts.encoded()
-    L_tab, R_tab = opts.radius_arrays()
-    out = np.zeros((len(rec), exact.N_COLUMNS))
 
     # warm-up: compile (or load from numba's cache) and touch every code path once
     t0 = time.perf_counter()
-    exact._run(p, o, L_tab, R_tab, DT_S, n, rec, out, exact.NO_SCHEDULE, 0)
+    kernel()
     first_s = time.perf_counter() - t0
     simulate(ps, t_end=T_END_S, dt=DT_S, record_every=RECORD_EVERY)
     sets = batch_sets(ps, BATCH_SIZE)
     simulate_batch(sets, t_end=T_END_S, dt=DT_S, record_every=RECORD_EVERY)
 
     timings = {
-        "kernel (`exact._run`)": time_runs(
-            lambda: exact._run(p, o, L_tab, R_tab, DT_S, n, rec, out, exact.NO_SCHEDULE, 0),
-            args.repeats,
-        ),
+        "kernel (`exact._run`)": time_runs(kernel, args.repeats),
         "`exact.run`": time_runs(lambda: exact.run(p, opts, DT_S, n, rec), args.repeats),
         "`etid.simulate`": time_runs(
             lambda: simulate(ps, t_end=T_END_S, dt=DT_S, record_every=RECORD_EVERY),

@@ -209,3 +209,29 @@ def test_scheduler_help_says_it_must_be_trusted(capsys: pytest.CaptureFixture[st
     assert main(["fit", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "must be trusted" in text and "unpickles" in text and "tls://" in text
+
+
+def test_a_batch_hands_out_the_longest_trials_first(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The longest fitted window first (ties in the given order, an unreadable trial first);
+    the summary keeps the given order."""
+    given = ["tube3_t2", "tube1_t3", "no_such_trial", "tube1_t4"]
+    assert batch.longest_first(given, FitOptions()) == [
+        "no_such_trial",
+        "tube1_t4",
+        "tube1_t3",
+        "tube3_t2",
+    ]
+    # cut to 3 s, tube1_t3 and tube1_t4 fit as long a window: the given order stays
+    assert batch.longest_first(given, FitOptions(t_end_s=3.0))[1:3] == ["tube1_t3", "tube1_t4"]
+    handed: list[str] = []
+
+    def run_tasks(tasks, worker, **_kwargs):
+        handed.extend(name for name, _ in tasks)
+        return [{"trial": name, "status": "fitted", "message": ""} for name in reversed(handed)]
+
+    monkeypatch.setattr(batch, "run_tasks", run_tasks)
+    summary = batch.fit_many(given, FitOptions(), out_dir=tmp_path)
+    assert handed == ["no_such_trial", "tube1_t4", "tube1_t3", "tube3_t2"]
+    assert list(summary["trial"]) == given

@@ -12,12 +12,14 @@ that needs ``force`` (the command line puts each kind in its own folder,
 Every fit is written atomically when it finishes, its figure first and its JSON last, so an
 interrupted batch loses only the fits in flight. A worker that fails, for any reason, marks
 its trial failed with a one-line reason; the others go on. Ctrl-C stops the workers without
-their tracebacks and raises :class:`BatchInterrupted` with the rows of what was done.
+their tracebacks and raises :class:`BatchInterrupted` with the rows of what was done. The
+trials are handed out longest first (:func:`longest_first`); the summary keeps their order.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, as_completed
@@ -376,12 +378,32 @@ def fit_many(
                 figure,
             ),
         )
-        for tid in trial_ids
+        for tid in longest_first(trial_ids, options, data_dir)
     ]
     rows = run_tasks(
         tasks, _fit_one, jobs=jobs, scheduler=scheduler, progress=progress, label="etid fit"
     )
     return summary_frame(rows, trial_ids)
+
+
+def longest_first(
+    trial_ids: Sequence[str], options: FitOptions, data_dir: str | Path | None = None
+) -> list[str]:
+    """The trials in the order a batch hands them out: the longest fitted window first (a
+    fit's work grows with the time it simulates, to the window's end), ties in the given
+    order, so that the last fits to start are short ones and no process waits long for the
+    others at the end. A trial that cannot be read goes first: its failed row is immediate."""
+    from etid.trials import load_trial
+
+    def window_s(tid: str) -> float:
+        try:
+            trial = load_trial(tid, data_dir)
+        except Exception:  # reported by the worker, with its reason
+            return math.inf
+        return min(trial.t_end_s, options.t_end_s)
+
+    duration = {tid: window_s(tid) for tid in trial_ids}
+    return sorted(trial_ids, key=lambda tid: -duration[tid])
 
 
 def summary_frame(rows: list[dict[str, Any]], order: Sequence[str]) -> pd.DataFrame:
