@@ -14,12 +14,6 @@ LOCAL_SIGMAS = (2e-3, 3e-4)
 """Initial CMA-ES steps of the local search, in unit coordinates (fractions of the bounds):
 the basin of the optimum is a few thousandths of the bounds wide in some directions (a step
 of 0.01 in the stop threshold of a synthetic trial moves J from −25 to −11)."""
-STALL_J = 0.01
-"""A CMA-ES run ends once the best J of each of its last 10 + 30·n/λ generations (n
-coordinates, λ points per generation) lie within this of each other (``cma``'s
-``tolfunhist``): a fifth of the forced runs' agreement tolerance, with the default weights
-about 1 % of one signal's RMS. On tube1_t4 (``etid fit``'s runs, two processes side by side)
-the runs' local searches took 1.3–3.4 s instead of 5.0–6.5 s, J −10.163 instead of −10.186."""
 
 
 def cmaes(
@@ -31,8 +25,8 @@ def cmaes(
     stds: np.ndarray | None = None,
 ) -> tuple[float, np.ndarray]:
     """One CMA-ES run from ``u0`` with step ``sigma0`` (``stds`` scales it per coordinate),
-    bounded to [0, 1], until ``maxfevals`` simulations or a stall (:data:`STALL_J`); each
-    generation is one batch of the simulator. Returns (best J, best u), the start included."""
+    bounded to [0, 1]; each generation is one batch of the simulator. Returns (best J, best u),
+    the start included."""
     import cma
 
     u0 = np.clip(np.asarray(u0, float), 1e-6, 1 - 1e-6)
@@ -43,7 +37,6 @@ def cmaes(
         "verbose": -9,
         "tolfun": 1e-7,
         "tolx": 1e-7,
-        "tolfunhist": STALL_J,
     }
     if stds is not None:
         opts["CMA_stds"] = list(stds)

@@ -60,11 +60,9 @@ AGREE_TOL = 0.25
 COARSE_DT_S = 5e-4
 """Step of the forced and threshold stages [s] (the fit's is 2.5e-4 s)."""
 SCREEN_DT_S = 1e-3
-"""Step of the forced screen's short runs [s], and of the first CMA-ES run of each continued
-start (:func:`etid.fitting.events.forced_refine` with ``quick``): the screen's runs only rank
-the starts, and their ends are scored again at :data:`COARSE_DT_S` (on tube1_t4 the twelve
-ends rank the same at both steps, J within 0.02); a continued start is searched again at
-:data:`COARSE_DT_S` after its first run (``benchmarks/probe_forced_starts.py``)."""
+"""Step of the forced screen's short runs [s]: they only rank the starts, and their ends are
+scored again at :data:`COARSE_DT_S` (on tube1_t4 the twelve ends rank the same at both steps,
+J within 0.02; ``benchmarks/probe_forced_starts.py``)."""
 
 Progress = Callable[[str], None]
 
@@ -188,9 +186,7 @@ def _variant_starts(
     chosen = _distinct([_Start(J, u, obj, events) for J, u in screened], budget["refined_starts"])
     refined: list[tuple[float, np.ndarray]] = []
     for i, s in enumerate(chosen):
-        refined.append(
-            ev.forced_refine(obj, s.u, budget["forced_fevals"], seed + 31 * i, quick=quick)
-        )
+        refined.append(ev.forced_refine(obj, s.u, budget["forced_fevals"], seed + 31 * i))
         J_best = min(J for J, _ in refined)
         agree = sum(1 for J, _ in refined if J - J_best <= FORCED_AGREE_TOL)
         if agree >= 2 and len(refined) >= budget["min_refined"]:
