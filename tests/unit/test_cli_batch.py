@@ -35,9 +35,10 @@ def worker(trial_id, options, out_dir, force, data_dir, figure=None):
 
 
 def slow(trial_id, options, out_dir, force, data_dir, figure=None):
-    """Stands in for a long fit: says it started, then works for a minute."""
+    """Stands in for a long fit: says it started, then works for a minute (the trial named by
+    $ETID_TEST_QUICK, default tube1_t1, returns at once)."""
     Path(out_dir, f"{trial_id}.started").write_text(str(os.getpid()))
-    if trial_id == "tube1_t1":
+    if trial_id == os.environ.get("ETID_TEST_QUICK", "tube1_t1"):
         return {"trial": trial_id, "status": "fitted", "message": ""}
     time.sleep(60)
     return {"trial": trial_id, "status": "fitted", "message": ""}
@@ -103,6 +104,8 @@ def test_the_output_folder_is_checked_before_the_work(
 
 def test_ctrl_c_stops_the_batch_without_tracebacks(tmp_path: Path, workers) -> None:
     out = tmp_path / "fits"
+    # the trial handed out first returns at once, so that one fit is saved when Ctrl-C comes
+    quick = batch.longest_first(batch.select_trials(tube=1), FitOptions())[0]
     script = textwrap.dedent(
         f"""
         import sys
@@ -120,6 +123,7 @@ def test_ctrl_c_stops_the_batch_without_tracebacks(tmp_path: Path, workers) -> N
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        env={**os.environ, "ETID_TEST_QUICK": quick},
     )
     try:
         deadline = time.monotonic() + 90
@@ -135,9 +139,9 @@ def test_ctrl_c_stops_the_batch_without_tracebacks(tmp_path: Path, workers) -> N
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr
     last = stderr.strip().splitlines()[-1]
-    assert last.startswith("etid: interrupted: 1 fit saved") and "tube1_t1" in last
+    assert last.startswith("etid: interrupted: 1 fit saved") and quick in last
     assert "not fitted" in last and "run the same command again to resume" in last
-    assert "tube1_t1" in stdout  # the summary of what was done
+    assert quick in stdout  # the summary of what was done
 
 
 def test_ctrl_c_in_a_pool_stops_its_workers_and_waits_for_its_manager_thread(
