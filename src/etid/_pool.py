@@ -47,9 +47,9 @@ def serial_blas() -> threadpool_limits:
     manager, for the ``with`` block only. The global search's CMA-ES updates its covariance
     with small eigendecompositions (a few tens of coordinates) once per generation; threaded,
     OpenBLAS's idle threads spin and take the core from the other process of a batch: one
-    tube1_t4 forced fit (``forced_refine``, 4524 simulations) took 4.9 s alone with two BLAS
-    threads, 10.8 s with two such processes side by side, and 3.9–4.0 s side by side with
-    one thread each (the same J to the last digit)."""
+    tube1_t4 forced fit (``forced_refine``) took 5.1 s alone, 11.1–11.8 s with two such
+    processes side by side, and 4.4–4.9 s side by side with one thread each, the same J to
+    the last digit (``python benchmarks/probe_blas_threads.py``)."""
     import numpy  # noqa: F401  (only a BLAS already loaded can be limited)
 
     return threadpool_limits(limits=1, user_api="blas")

@@ -1,7 +1,8 @@
 """One thread per worker process for numba and for the BLAS under numpy
 (:func:`etid._pool.one_thread_each`), and BLAS in one thread during a fit
 (:func:`etid._pool.serial_blas`): threaded OpenBLAS in two processes side by side made
-CMA-ES's forced fits 2.2 times slower."""
+CMA-ES's forced fits more than twice as slow
+(``benchmarks/probe_blas_threads.py``)."""
 
 from __future__ import annotations
 
