@@ -392,7 +392,8 @@ def longest_first(
     """The trials in the order a batch hands them out: the longest fitted window first (a
     fit's work grows with the time it simulates, to the window's end), ties in the given
     order, so that the last fits to start are short ones and no process waits long for the
-    others at the end. A trial that cannot be read goes first: its failed row is immediate."""
+    others at the end. A trial that cannot be read goes first: its failed row is immediate.
+    The recordings' warnings are not logged here: the worker that fits the trial logs them."""
     from etid.trials import load_trial
 
     def window_s(tid: str) -> float:
@@ -402,7 +403,13 @@ def longest_first(
             return math.inf
         return min(trial.t_end_s, options.t_end_s)
 
-    duration = {tid: window_s(tid) for tid in trial_ids}
+    data_log = logging.getLogger("etid.data")
+    level = data_log.level
+    data_log.setLevel(logging.ERROR)
+    try:
+        duration = {tid: window_s(tid) for tid in trial_ids}
+    finally:
+        data_log.setLevel(level)
     return sorted(trial_ids, key=lambda tid: -duration[tid])
 
 
