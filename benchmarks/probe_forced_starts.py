@@ -12,7 +12,9 @@ the forced screen (:func:`etid.fitting.events.forced_screen`) at
 wall time, and its ends' J at its own step and at the coarse step, in the same order; then the
 ``--continue`` best ends of the coarse screen, each continued by
 :func:`etid.fitting.events.forced_refine` at the search's budget, with the best J after 1000,
-2000, 3000 and 5000 simulations and at the end, and the drag and brake they end at.
+2000, 3000 and 5000 simulations and at the end, and the drag and brake they end at; then the
+same continued with its first CMA-ES run at :data:`etid.fitting.optimum.SCREEN_DT_S` (as the
+search does), its end J and both wall times.
 """
 
 from __future__ import annotations
@@ -41,10 +43,12 @@ def _problem(trial: str, fit: Path | None) -> FitProblem:
     return load_recovery_trial(Path(trial), fit)[0]
 
 
-def _continued(obj: ExactObjective, u: np.ndarray, seed: int) -> str:
-    """A screened end continued at the search's budget: best J at each checkpoint."""
+def _continued(obj: ExactObjective, quick: ExactObjective, u: np.ndarray, seed: int) -> str:
+    """A screened end continued at the search's budget: best J at each checkpoint; then the
+    same with the first run on ``quick``."""
     history: list[tuple[int, float]] = []
     batch, n0 = obj.batch, obj.nfev
+    t0 = time.perf_counter()
 
     def recorded(U: np.ndarray) -> list[float]:
         J = batch(U)
@@ -56,12 +60,19 @@ def _continued(obj: ExactObjective, u: np.ndarray, seed: int) -> str:
         J_end, u_end = ev.forced_refine(obj, u, om.DEFAULT_BUDGET["forced_fevals"], seed)
     finally:
         obj.batch = batch  # type: ignore[method-assign]
+    wall = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    J_quick, _ = ev.forced_refine(obj, u, om.DEFAULT_BUDGET["forced_fevals"], seed, quick=quick)
+    wall_quick = time.perf_counter() - t0
     n = np.array([h[0] for h in history])
     best = np.minimum.accumulate([h[1] for h in history])
     at = [f"{best[n <= k][-1]:.2f}" if np.any(n <= k) else "-" for k in CHECKPOINTS]
     v = obj.values(u_end)
     mech = ", ".join(f"{k} {v[k]:.2g}" for k in ("Kdrag", "K2drag", "Tau_coulomb") if k in v)
-    return f"{' '.join(at)} → {J_end:.2f} ({n[-1]} simulations; {mech})"
+    return (
+        f"{' '.join(at)} → {J_end:.2f} ({n[-1]} simulations, {wall:.1f} s; {mech}); "
+        f"first run at {om.SCREEN_DT_S * 1e3:g} ms → {J_quick:.2f} ({wall_quick:.1f} s)"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -100,7 +111,9 @@ def main(argv: list[str] | None = None) -> int:
             )
         print(f"  continued (J at {', '.join(map(str, CHECKPOINTS))} simulations → end):")
         for i, (J, u) in enumerate(ends[om.COARSE_DT_S][: args.n_continue]):
-            print(f"    screen {J:.2f}: {_continued(obj, u, args.seed + 31 * i)}", flush=True)
+            quick = ev.forced_objective(problem, base, e, om.SCREEN_DT_S)
+            line = _continued(obj, quick, u, args.seed + 31 * i)
+            print(f"    screen {J:.2f}: {line}", flush=True)
     return 0
 
 

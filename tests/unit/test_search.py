@@ -156,3 +156,30 @@ def test_a_variant_continues_at_least_min_refined_starts(problem_and_truth, monk
         for b in ({**budget, "min_refined": 3}, {**budget, "min_refined": 1})
     ]
     assert counts == [3, 2]
+
+
+def test_a_quick_first_run_is_scored_and_searched_again_at_the_forced_step(problem_and_truth):
+    """``forced_refine(quick=…)``: the first CMA-ES run steps at the quick objective's step,
+    and what it returns is searched and scored at the forced objective's own step."""
+    problem, _ = problem_and_truth
+    events = optimum.ev.find_events(problem)
+    start = problem.start_values()
+    obj = optimum.ev.forced_objective(problem, start, events, optimum.COARSE_DT_S)
+    quick = optimum.ev.forced_objective(problem, start, events, optimum.SCREEN_DT_S)
+    J, u = optimum.ev.forced_refine(obj, obj.z_of(start), 120, 3, quick=quick)
+    assert quick.nfev >= 120
+    assert obj.nfev >= 60
+    assert J == obj(u)
+
+
+def test_more_end_stop_seeds_never_end_worse(problem_and_truth):
+    """The last search's end-stop start from more seeds: the runs of one seed are run as
+    before (same seeds and budgets), so the best J can only be lower."""
+    problem, _ = problem_and_truth
+    assert "Lmax" in problem.free
+    start = problem.start_values()
+    J = {
+        k: optimum.unseen_search(problem, start, 60, 9, optimum.COARSE_DT_S, end_stop_seeds=k)[0]
+        for k in (1, 3)
+    }
+    assert J[3] <= J[1]

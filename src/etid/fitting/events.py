@@ -258,16 +258,28 @@ def forced_screen(
 
 
 def forced_refine(
-    obj: ExactObjective, u0: np.ndarray, maxfevals: int, seed: int, rounds: int = 1
+    obj: ExactObjective,
+    u0: np.ndarray,
+    maxfevals: int,
+    seed: int,
+    rounds: int = 1,
+    quick: ExactObjective | None = None,
 ) -> tuple[float, np.ndarray]:
     """A forced fit continued from a start: CMA-ES on everything, then ``rounds`` of the
     switching times alone (the parameters held: a start whose times were misread, e.g. a
     brief stop merged with the restart after it, otherwise drags the mechanics along) followed
-    by everything again; (best J, best u)."""
-    J, u = cmaes(obj, u0, 0.05, maxfevals, seed)
+    by everything again; (best J, best u). ``quick``: the same forced objective at a coarser
+    step, for the first CMA-ES run only (its end is scored again on ``obj``, and everything is
+    searched again on ``obj`` even where there are no switching times to refine)."""
+    J, u = cmaes(quick or obj, u0, 0.05, maxfevals, seed)
+    if quick is not None:
+        J = obj(u)
     n_par = len(obj.names)
     if obj.schedule is None or obj.schedule.half is None:
-        return J, u
+        if quick is None:
+            return J, u
+        Jr, ur = cmaes(obj, u, 0.05, maxfevals // 2, seed + 7)
+        return (Jr, ur) if Jr < J else (J, u)
     for r in range(rounds):
         times_only = ExactObjective(
             obj.problem, obj.values(u), [], Schedule(obj.schedule.times, obj.schedule.half), obj.dt

@@ -17,7 +17,8 @@ search, from its own random seed:
    thousandths of the bounds wide in some directions), twice, at the fit's step.
 
 Steps 1–2 run at :data:`COARSE_DT_S` (twice the fit's step: J at the truth of the synthetic
-trials changes by less than 0.6), step 3 at the fit's step.
+trials changes by less than 0.6), but for the forced screen and the first CMA-ES run of each
+continued forced start, at :data:`SCREEN_DT_S`; step 3 at the fit's step.
 
 **Free-running runs**, besides: a Latin-hypercube screen of the free-running J, and CMA-ES from
 its :data:`N_FREE_RUNS` best distinct points (at the coarse step, then the local search at the
@@ -27,7 +28,8 @@ that give up one burst's timing for the rest (tube3_t3: J −7.53 from the force
 the screen). Where the data show no start of growth these are the only runs. The best point of
 every run or proposal is finished by a last search of what a forced run does not see
 (:data:`UNSEEN_WHEN_FORCED`, at the fit's step: a local search with small steps does not leave
-the basin of a misplaced end stop) and a last local search. Where the tip stops briefly (two
+the basin of a misplaced end stop; its end-stop start from :data:`FINAL_END_STOP_SEEDS` seeds)
+and a last local search. Where the tip stops briefly (two
 compartments, housing split) the two best runs are first refined by their own switching
 (:func:`own_switching_refine`), each independently, so that the verdict's agreement is that
 of refined runs.
@@ -60,9 +62,11 @@ AGREE_TOL = 0.25
 COARSE_DT_S = 5e-4
 """Step of the forced and threshold stages [s] (the fit's is 2.5e-4 s)."""
 SCREEN_DT_S = 1e-3
-"""Step of the forced screen's short runs [s]: they only rank the starts, and their ends are
-scored again at :data:`COARSE_DT_S` (on tube1_t4 the twelve ends rank the same at both steps,
-J within 0.02; ``benchmarks/probe_forced_starts.py``)."""
+"""Step of the forced screen's short runs [s], and of the first CMA-ES run of each continued
+forced start (:func:`etid.fitting.events.forced_refine` with ``quick``): the screen's runs only
+rank the starts, and their ends are scored again at :data:`COARSE_DT_S` (on tube1_t4 the twelve
+ends rank the same at both steps, J within 0.02); a continued start is searched again at
+:data:`COARSE_DT_S` after its first run (``benchmarks/probe_forced_starts.py``)."""
 
 Progress = Callable[[str], None]
 
@@ -75,6 +79,10 @@ END_STOP_OVERSHOOT = 1.03
 FORCED_AGREE_TOL = 0.05
 """Continued forced starts that end within this of the best forced J agree (a tenth of
 :data:`AGREE_TOL`: the forced likelihood is smooth, so one basin ends at one J)."""
+FINAL_END_STOP_SEEDS = 4
+"""Seeds of the last search's end-stop start (:func:`unseen_search`): the basin of a tip held
+by the end stop is narrow, and one CMA-ES run from Lmax where the tip ends finds it by chance
+(recovery wide 27 at commit badd7bc: 3 of 6 seeds)."""
 N_FREE_RUNS = 2
 """Free-running runs from the screen of the free-running J (module docstring), besides the
 forced ones."""
@@ -85,11 +93,19 @@ FREE_MIN_DIST = 0.15
 
 
 def unseen_search(
-    problem: FitProblem, values: Mapping[str, float], maxfevals: int, seed: int, dt: float
+    problem: FitProblem,
+    values: Mapping[str, float],
+    maxfevals: int,
+    seed: int,
+    dt: float,
+    *,
+    end_stop_seeds: int = 1,
 ) -> tuple[float, dict[str, float]]:
     """The free parameters of :data:`UNSEEN_WHEN_FORCED` alone by CMA-ES on the free-running
     J, the rest held: from ``values``, and from Lmax where the data's tip ends up (the end
-    stop's interpretation of a last stop); the better of the two."""
+    stop's interpretation of a last stop), the latter with ``end_stop_seeds`` seeds; the best
+    of them. Each CMA-ES run has ``maxfevals // 2`` simulations (all of them when Lmax is not
+    free)."""
     names = [n for n in UNSEEN_WHEN_FORCED if n in problem.free]
     obj = ExactObjective(problem, values, names, dt=dt)
     if not names:
@@ -97,9 +113,10 @@ def unseen_search(
     starts = [dict(values)]
     if "Lmax" in names:
         L_end = float(problem.y["length"][-1] - values.get("L_offset", 0.0))
-        starts.append({**values, "Lmax": L_end / END_STOP_OVERSHOOT})
+        starts += [{**values, "Lmax": L_end / END_STOP_OVERSHOOT}] * end_stop_seeds
+    each = maxfevals // min(len(starts), 2)
     for k, v in enumerate(starts):
-        cmaes(obj, obj.z_of(v), 0.02, maxfevals // len(starts), seed + k)
+        cmaes(obj, obj.z_of(v), 0.02, each, seed + k)
     return obj.best[0], {**values, **obj.best[1]}
 
 
@@ -186,7 +203,9 @@ def _variant_starts(
     chosen = _distinct([_Start(J, u, obj, events) for J, u in screened], budget["refined_starts"])
     refined: list[tuple[float, np.ndarray]] = []
     for i, s in enumerate(chosen):
-        refined.append(ev.forced_refine(obj, s.u, budget["forced_fevals"], seed + 31 * i))
+        refined.append(
+            ev.forced_refine(obj, s.u, budget["forced_fevals"], seed + 31 * i, quick=quick)
+        )
         J_best = min(J for J, _ in refined)
         agree = sum(1 for J, _ in refined if J - J_best <= FORCED_AGREE_TOL)
         if agree >= 2 and len(refined) >= budget["min_refined"]:
@@ -535,7 +554,14 @@ def search(
     best = min(runs, key=lambda r: r.J)
     if best.J <= fine.best[0]:
         fine(fine.z_of(best.values))
-    _, v = unseen_search(problem, fine.best[1], budget["unseen_fevals"], seed + 4243, fine.dt)
+    _, v = unseen_search(
+        problem,
+        fine.best[1],
+        budget["unseen_fevals"],
+        seed + 4243,
+        fine.dt,
+        end_stop_seeds=FINAL_END_STOP_SEEDS,
+    )
     fine(fine.z_of(v))
     local_search(fine, fine.z_of(fine.best[1]), budget["final_fevals"], seed + 99991)
     J, values = fine.full_values(fine.best[1])
