@@ -29,10 +29,9 @@ the screen). Where the data show no start of growth these are the only runs. The
 every run or proposal is finished by a last search of what a forced run does not see
 (:data:`UNSEEN_WHEN_FORCED`, at the fit's step: a local search with small steps does not leave
 the basin of a misplaced end stop; its end-stop start from :data:`FINAL_END_STOP_SEEDS` seeds)
-and a last local search. Where the tip stops briefly (two
-compartments, housing split) the two best runs are first refined by their own switching
-(:func:`own_switching_refine`), each independently, so that the verdict's agreement is that
-of refined runs.
+and a last local search. Where the tip stops briefly (two compartments, housing split) the two
+best runs are first refined by their own switching (:func:`own_switching_refine`), each
+independently, so that the verdict's agreement is that of refined runs.
 
 **Verdict** (:func:`verdict`): the optimum is taken as reached when at least two independent
 runs end within :data:`AGREE_TOL` of the best J, and the fit then reports for each signal
@@ -82,7 +81,9 @@ FORCED_AGREE_TOL = 0.05
 FINAL_END_STOP_SEEDS = 4
 """Seeds of the last search's end-stop start (:func:`unseen_search`): the basin of a tip held
 by the end stop is narrow, and one CMA-ES run from Lmax where the tip ends finds it by chance
-(recovery wide 27 at commit badd7bc: 3 of 6 seeds)."""
+(recovery wide 27 at the reverted commit badd7bc: 3.20× the truth's RMSE, and from that fit's
+point 3 of 6 seeds found the basin, an ad-hoc probe; with four seeds, 1.01× in
+``benchmarks/results/recovery_wide_v14.md``)."""
 N_FREE_RUNS = 2
 """Free-running runs from the screen of the free-running J (module docstring), besides the
 forced ones."""
