@@ -29,7 +29,7 @@ from scipy import optimize, signal
 from scipy.stats import qmc
 
 from etid.constants import SPLIT_HOUSING, SWITCH_FORCE
-from etid.fitting.cmaes import cmaes
+from etid.fitting.cmaes import STALL_J, cmaes
 from etid.fitting.noise import second_difference_noise
 from etid.fitting.objective import THRESHOLDS, ExactObjective, Schedule, search_names
 from etid.fitting.problem import FitProblem
@@ -271,21 +271,24 @@ def forced_refine(
     by everything again; (best J, best u). ``quick``: the same forced objective at a coarser
     step, for the first CMA-ES run only (its end is scored again on ``obj``, and everything is
     searched again on ``obj`` even where there are no switching times to refine)."""
-    J, u = cmaes(quick or obj, u0, 0.05, maxfevals, seed)
+    J, u = cmaes(quick or obj, u0, 0.05, maxfevals, seed, stall=STALL_J)
     if quick is not None:
         J = obj(u)
     n_par = len(obj.names)
     if obj.schedule is None or obj.schedule.half is None:
         if quick is None:
             return J, u
-        Jr, ur = cmaes(obj, u, 0.05, maxfevals // 2, seed + 7)
+        Jr, ur = cmaes(obj, u, 0.05, maxfevals // 2, seed + 7, stall=STALL_J)
         return (Jr, ur) if Jr < J else (J, u)
     for r in range(rounds):
         times_only = ExactObjective(
             obj.problem, obj.values(u), [], Schedule(obj.schedule.times, obj.schedule.half), obj.dt
         )
-        _, ut = cmaes(times_only, u[n_par:], 0.1, maxfevals // 3, seed + 101 * (r + 1))
-        Jr, ur = cmaes(obj, np.concatenate([u[:n_par], ut]), 0.05, maxfevals // 2, seed + 7 * r)
+        _, ut = cmaes(
+            times_only, u[n_par:], 0.1, maxfevals // 3, seed + 101 * (r + 1), stall=STALL_J
+        )
+        uc = np.concatenate([u[:n_par], ut])
+        Jr, ur = cmaes(obj, uc, 0.05, maxfevals // 2, seed + 7 * r, stall=STALL_J)
         if Jr < J:
             J, u = Jr, ur
     return J, u
