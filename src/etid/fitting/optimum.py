@@ -16,6 +16,11 @@ search, from its own random seed:
 3. **Local search**, free-running: CMA-ES with small steps (the basin of the optimum is a few
    thousandths of the bounds wide in some directions), twice, at the fit's step.
 
+The CMA-ES runs that continue a search (the continued forced starts, the local searches) stop
+once they stall (:data:`etid.fitting.cmaes.STALL_J`: the best J improved by less than 0.01
+over their last 2·(10 + 30n/λ) generations, 84 for 12 variables); the screens, the threshold
+and end-stop searches and the free-running runs' coarse CMA-ES run have no such stop.
+
 Steps 1–2 run at :data:`COARSE_DT_S` (twice the fit's step: J at the truth of the synthetic
 trials changes by less than 0.6), but for the forced screen and the first CMA-ES run of each
 continued forced start, at :data:`SCREEN_DT_S`; step 3 at the fit's step.
