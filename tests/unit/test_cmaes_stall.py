@@ -52,3 +52,48 @@ def test_the_stall_rule_only_ends_a_run_sooner():
     J_stall, _ = cmaes(Counted(f), U0, 0.05, 3000, seed=5, stall=STALL_J)
     J_full, _ = cmaes(Counted(f), U0, 0.05, 3000, seed=5)
     assert J_full <= J_stall <= J_full + STALL_J
+
+
+def test_the_unit_box_maps_a_generation_as_pycma_maps_each_candidate():
+    from cma.boundary_handler import BoundTransform
+
+    from etid.fitting.cmaes import _UnitBox
+
+    pycma = BoundTransform([0.0, 1.0])
+    rng = np.random.default_rng(0)
+    # inside, in the quadratic margins, mirrored beyond a bound, and periods away
+    X = np.concatenate([rng.normal(0.5, s, (500, DIM)) for s in (0.05, 0.4, 2.0, 40.0)])
+    box = _UnitBox(DIM)
+    assert np.array_equal(box(X), np.array([pycma.repair(x.copy()) for x in X]))
+    U = rng.uniform(0.0, 1.0, (200, DIM)) ** 3  # many within a margin of the lower bound
+    assert all(np.array_equal(box.inverse(u), pycma.inverse(u.copy())) for u in U)
+
+
+def test_a_run_is_pycmas_own_bounded_run():
+    # the same seed and options with pycma's own bound handling give the same run, point for
+    # point: the unit box changes where the transform is computed, not the search
+    import cma
+
+    f = lambda u: float(np.sum((u - 0.9) ** 2) + 0.01 * np.sin(30 * u[1]))  # noqa: E731
+    seen = Counted(f)
+    J, u = cmaes(seen, np.full(DIM, 0.2), 0.3, 2000, seed=11)
+    es = cma.CMAEvolutionStrategy(
+        np.full(DIM, 0.2),
+        0.3,
+        {
+            "bounds": [0.0, 1.0],
+            "maxfevals": 2000,
+            "seed": 12,
+            "verbose": -9,
+            "verb_log": 0,
+            "tolfun": 1e-7,
+            "tolx": 1e-7,
+        },
+    )
+    n = 1
+    while not es.stop():
+        X = es.ask()
+        es.tell(X, [f(x) for x in X])
+        n += len(X)
+    assert seen.nfev == n
+    assert J == es.result.fbest and np.array_equal(u, es.result.xbest)

@@ -23,10 +23,54 @@ tolerance (:data:`etid.fitting.optimum.AGREE_TOL`)."""
 
 
 def stall_generations(dim: int, popsize: int) -> int:
-    """Generations over which a run's progress is judged (:data:`STALL_J`): twice pycma's
-    length of its fitness history, 2·(10 + 30·dim/popsize) (84 for 12 variables and the
-    default 11 points per generation, about 920 simulations)."""
-    return 2 * int(10 + 30 * dim / popsize)
+    """Generations over which a run's progress is judged (:data:`STALL_J`): pycma's length of
+    its fitness history, 10 + 30·dim/popsize (42 for 12 variables and the default 11 points
+    per generation, about 460 simulations). Twice that (commit 5de2721) judged the same runs
+    over twice as many generations: on tube1_t4 and tube2_t2 the continued forced starts'
+    runs at the coarse step stalled at their first look either way, and no run's best J would
+    have ended more than 0.015 higher with this window (an ad-hoc log of every run's best J per
+    generation)."""
+    return int(10 + 30 * dim / popsize)
+
+
+class _UnitBox:
+    """pycma's map of its search space onto the bounds [0, 1] (``BoundTransform``: linear
+    inside, quadratic within 0.05 of a bound, mirrored and periodic beyond), applied to a
+    whole generation at once. pycma applies it to one candidate at a time, in Python, and that
+    is most of its ask's cost (about 0.3 ms a generation, a tenth of a 1 ms forced
+    generation's time); the steps here are pycma's (``BoxConstraintsLinQuadTransformation``),
+    element by element, so the candidates are the same to the last bit
+    (``tests/unit/test_cmaes_stall.py``)."""
+
+    def __init__(self, dim: int) -> None:
+        from cma.boundary_handler import BoundTransform
+
+        self.bound = BoundTransform([0.0, 1.0])
+        tf = self.bound.bounds_tf
+        tf.initialize(dim)
+        self.lb, self.ub, self.al, self.au = tf._lb, tf._ub, tf._al, tf._au
+
+    def inverse(self, u: np.ndarray) -> np.ndarray:
+        """The search-space point of a point of [0, 1] (pycma's start from ``x0``)."""
+        return np.asarray(self.bound.inverse(np.array(u, float, copy=True)))
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        lb, ub, al, au = self.lb, self.ub, self.al, self.au
+        y = np.array(X, float, copy=True)
+        far = (y < lb - 2 * al - (ub - lb) / 2.0) | (y > ub + 2 * au + (ub - lb) / 2.0)
+        if far.any():  # shifted by whole periods into the mirrored domain
+            r = np.broadcast_to(2 * (ub - lb + al + au), y.shape)
+            s = np.broadcast_to(lb - 2 * al - (ub - lb) / 2.0, y.shape)
+            y[far] -= r[far] * ((y[far] - s[far]) // r[far])
+        y = np.where(y > ub + au, y - 2 * (y - ub - au), y)
+        y = np.where(y < lb - al, y + 2 * (lb - al - y), y)
+        y = np.where(y < lb + al, lb + (y - (lb - al)) ** 2 / 4 / al, y)
+        return np.where(y > ub - au, ub - (y - (ub + au)) ** 2 / 4 / au, y)
+
+
+MAXSTD = 1.0 / 3.0
+"""Largest step per coordinate (pycma's ``maxstd_boundrange``, a third of the bounds' width,
+which it applies when it is given the bounds itself)."""
 
 
 def cmaes(
@@ -39,16 +83,17 @@ def cmaes(
     stall: float | None = None,
 ) -> tuple[float, np.ndarray]:
     """One CMA-ES run from ``u0`` with step ``sigma0`` (``stds`` scales it per coordinate),
-    bounded to [0, 1]; each generation is one batch of the simulator; with ``stall``, it stops
-    once its best J has improved by less than ``stall`` over its last
+    bounded to [0, 1] (:class:`_UnitBox`); each generation is one batch of the simulator; with
+    ``stall``, it stops once its best J has improved by less than ``stall`` over its last
     :func:`stall_generations` generations (:data:`STALL_J`).
     Returns (best J, best u), the start included."""
     import cma
 
     u0 = np.clip(np.asarray(u0, float), 1e-6, 1 - 1e-6)
+    box = _UnitBox(len(u0))
     opts: dict[str, Any] = {
-        "bounds": [0.0, 1.0],
         "maxfevals": maxfevals,
+        "maxstd": MAXSTD,
         "seed": int(seed) % (2**31 - 2) + 1,
         "verbose": -9,
         "verb_log": 0,  # no data logger, no timing: the same run, less overhead
@@ -58,20 +103,20 @@ def cmaes(
     }
     if stds is not None:
         opts["CMA_stds"] = list(stds)
-    es = cma.CMAEvolutionStrategy(u0, sigma0, opts)
+    es = cma.CMAEvolutionStrategy(box.inverse(u0), sigma0, opts)
     J0 = obj(u0)
     best = [J0]  # the best J after each generation
     window = stall_generations(len(u0), es.popsize)
     while not es.stop():
-        U = es.ask()
-        J = obj.batch(U)
-        es.tell(U, J)
+        Z = es.ask()
+        J = obj.batch(box(np.asarray(Z)))
+        es.tell(Z, J)
         best.append(min(best[-1], *J))
         if stall is not None and len(best) > window and best[-1 - window] - best[-1] < stall:
             break
     if es.result.xbest is None or J0 <= es.result.fbest:
         return J0, u0
-    return float(es.result.fbest), np.asarray(es.result.xbest)
+    return float(es.result.fbest), box(np.asarray(es.result.xbest)[None])[0]
 
 
 def local_search(obj: ExactObjective, u0: np.ndarray, maxfevals: int, seed: int) -> float:

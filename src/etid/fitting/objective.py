@@ -131,11 +131,14 @@ class Schedule:
         return 0 if self.half is None else len(self.times)
 
     def event_times(self, u: np.ndarray) -> np.ndarray:
+        """The event times [s] of the event coordinates ``u`` (one point, or one per row)."""
         if self.half is None:
-            return np.asarray(self.times, float)
+            times = np.asarray(self.times, float)
+            u = np.asarray(u)
+            return times if u.ndim < 2 else np.tile(times, (len(u), 1))
         ev = self.times + (np.clip(np.asarray(u, float), 0.0, 1.0) - 0.5) * 2.0 * self.half
-        for m in range(1, len(ev)):
-            ev[m] = max(ev[m], ev[m - 1] + self.MIN_GAP_S)
+        for m in range(1, ev.shape[-1]):
+            ev[..., m] = np.maximum(ev[..., m], ev[..., m - 1] + self.MIN_GAP_S)
         return ev
 
     def u_of(self, times: np.ndarray) -> np.ndarray:
@@ -186,9 +189,11 @@ class ExactObjective:
         return {**self.fixed, **{n: float(x[i]) for i, n in enumerate(self.names)}}
 
     def event_times(self, u: np.ndarray) -> np.ndarray | None:
+        """The schedule's event times [s] at ``u`` (one point, or one per row); None without
+        a schedule."""
         if self.schedule is None:
             return None
-        return self.schedule.event_times(np.asarray(u, float)[len(self.names) :])
+        return self.schedule.event_times(np.asarray(u, float)[..., len(self.names) :])
 
     def z_of(self, values: Mapping[str, float], times: np.ndarray | None = None) -> np.ndarray:
         """Unit coordinates of values (and of event times, with a schedule: its own times
@@ -221,7 +226,7 @@ class ExactObjective:
         steps = np.clip(steps, 0, None).astype(np.int64)
         schedules = events = release = None
         if self.schedule is not None:
-            events = np.stack([self.event_times(u) for u in Uok])
+            events = self.event_times(Uok)
             schedules = np.clip(np.rint((events - ts[:, None]) / self.dt), 0, None)
             schedules = schedules.astype(np.int64)
             r = np.clip((self.schedule.release_s - ts) / self.dt, -1.0, float(steps.max() + 2))
