@@ -97,17 +97,3 @@ def test_a_run_is_pycmas_own_bounded_run():
         n += len(X)
     assert seen.nfev == n
     assert J == es.result.fbest and np.array_equal(u, es.result.xbest)
-
-
-def test_a_local_search_judges_its_stall_over_twice_the_window():
-    from etid.fitting.cmaes import LOCAL_SIGMAS, LOCAL_STALL_HISTORIES, local_search
-
-    # J spans 0.006 < STALL_J over the whole box, and its differences stay above pycma's
-    # tolfun at the smallest step
-    flat = Counted(lambda u: 1.0 + 1e-3 * float(np.sum(u)))
-    local_search(flat, U0, 20_000, seed=3)
-    popsize = 4 + int(3 * np.log(DIM))
-    window = stall_generations(DIM, popsize, LOCAL_STALL_HISTORIES)
-    assert window == 2 * stall_generations(DIM, popsize)
-    # its start, then per step size: the run's start and its window's generations
-    assert flat.nfev == 1 + len(LOCAL_SIGMAS) * (1 + window * popsize)

@@ -20,23 +20,17 @@ STALL_J = 0.01
 this over its last :func:`stall_generations` generations: a fifth of a per cent of every
 signal's RMS with the default weights (Σw ≈ 5), a twenty-fifth of the runs' agreement
 tolerance (:data:`etid.fitting.optimum.AGREE_TOL`)."""
-LOCAL_STALL_HISTORIES = 2
-"""The local searches judge their progress over twice pycma's history length
-(:func:`stall_generations`; 84 generations for 12 variables, about 920 simulations): they set
-the fit's last digits, and with pycma's own length the recovery benchmark lost accuracy on
-some of its hardest trials (an ad-hoc rerun at commit d01abf5, which judged every run so: table
-trial 16 from 0.96× to 1.24× of the truth's RMSE with a wrong "reached")."""
 
 
-def stall_generations(dim: int, popsize: int, histories: int = 1) -> int:
-    """Generations over which a run's progress is judged (:data:`STALL_J`): ``histories``
-    times pycma's length of its fitness history, 10 + 30·dim/popsize (42 for 12 variables
-    and the default 11 points per generation, about 460 simulations). The continued forced
-    starts' runs judge over one (twice that until commit d01abf5: on tube1_t4 and tube2_t2
-    their runs at the coarse step stalled at their first look either way, and none of their
-    best J would have ended more than 0.015 higher with one; an ad-hoc log of every run's best
-    J per generation), the local searches over :data:`LOCAL_STALL_HISTORIES`."""
-    return histories * int(10 + 30 * dim / popsize)
+def stall_generations(dim: int, popsize: int) -> int:
+    """Generations over which a run's progress is judged (:data:`STALL_J`): twice pycma's
+    length of its fitness history, 2·(10 + 30·dim/popsize) (84 for 12 variables and the
+    default 11 points per generation, about 920 simulations). pycma's own length, in every
+    run that stalls (commit d01abf5, ``benchmarks/results/recovery_*_v16.md``) or in the
+    continued forced starts only (commit 2bf3289, ``_v17``), cut the lab batch's work but
+    sent table trial 27 of the recovery benchmark from 1.04× to 2.24× of the truth's RMSE with
+    a wrong "reached" both times."""
+    return 2 * int(10 + 30 * dim / popsize)
 
 
 class _UnitBox:
@@ -87,13 +81,11 @@ def cmaes(
     seed: int,
     stds: np.ndarray | None = None,
     stall: float | None = None,
-    stall_histories: int = 1,
 ) -> tuple[float, np.ndarray]:
     """One CMA-ES run from ``u0`` with step ``sigma0`` (``stds`` scales it per coordinate),
     bounded to [0, 1] (:class:`_UnitBox`); each generation is one batch of the simulator; with
     ``stall``, it stops once its best J has improved by less than ``stall`` over its last
-    :func:`stall_generations` generations (``stall_histories`` pycma history lengths;
-    :data:`STALL_J`).
+    :func:`stall_generations` generations (:data:`STALL_J`).
     Returns (best J, best u), the start included."""
     import cma
 
@@ -114,7 +106,7 @@ def cmaes(
     es = cma.CMAEvolutionStrategy(box.inverse(u0), sigma0, opts)
     J0 = obj(u0)
     best = [J0]  # the best J after each generation
-    window = stall_generations(len(u0), es.popsize, stall_histories)
+    window = stall_generations(len(u0), es.popsize)
     while not es.stop():
         Z = es.ask()
         J = obj.batch(box(np.asarray(Z)))
@@ -133,15 +125,7 @@ def local_search(obj: ExactObjective, u0: np.ndarray, maxfevals: int, seed: int)
     ``obj.best``)."""
     J, u = obj(u0), np.asarray(u0, float)
     for k, sigma in enumerate(LOCAL_SIGMAS):
-        Jk, uk = cmaes(
-            obj,
-            u,
-            sigma,
-            maxfevals // len(LOCAL_SIGMAS),
-            seed + 7 * k,
-            stall=STALL_J,
-            stall_histories=LOCAL_STALL_HISTORIES,
-        )
+        Jk, uk = cmaes(obj, u, sigma, maxfevals // len(LOCAL_SIGMAS), seed + 7 * k, stall=STALL_J)
         if Jk < J:
             J, u = Jk, uk
     return J

@@ -18,9 +18,8 @@ search, from its own random seed:
 
 The CMA-ES runs that continue a search (the continued forced starts, the local searches) stop
 once they stall (:data:`etid.fitting.cmaes.STALL_J`: the best J improved by less than 0.01
-over their last 10 + 30n/λ generations, pycma's history length, 42 for 12 variables; the
-local searches over twice that); the screens, the threshold and end-stop searches and the
-free-running runs' coarse CMA-ES run have no such stop.
+over their last 2·(10 + 30n/λ) generations, 84 for 12 variables); the screens, the threshold
+and end-stop searches and the free-running runs' coarse CMA-ES run have no such stop.
 
 Steps 1–2 run at :data:`COARSE_DT_S` (twice the fit's step: J at the truth of the synthetic
 trials changes by less than 0.6), but for the forced screen and the first CMA-ES run of each
