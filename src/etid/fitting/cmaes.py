@@ -36,11 +36,12 @@ def stall_generations(dim: int, popsize: int) -> int:
 class _UnitBox:
     """pycma's map of its search space onto the bounds [0, 1] (``BoundTransform``: linear
     inside, quadratic within 0.05 of a bound, mirrored and periodic beyond), applied to a
-    whole generation at once. pycma applies it to one candidate at a time, in Python, and that
-    is most of its ask's cost (about 0.3 ms a generation, a tenth of a 1 ms forced
-    generation's time); the steps here are pycma's (``BoxConstraintsLinQuadTransformation``),
-    element by element, so the candidates are the same to the last bit
-    (``tests/unit/test_cmaes_stall.py``)."""
+    whole generation at once. pycma applies it to one candidate at a time, and that was most
+    of its ask's cost (tube1_t4: ask 8.1 s before, 3.5 s after, over the same 8,168
+    generations; ``benchmarks/probe_fit_stages.py``). The steps here are pycma's
+    (``BoxConstraintsLinQuadTransformation``, on its own arrays of bounds and margins, which
+    are private to it), element by element, so the candidates are the same to the last bit;
+    ``tests/unit/test_cmaes_stall.py`` checks both against pycma."""
 
     def __init__(self, dim: int) -> None:
         from cma.boundary_handler import BoundTransform
