@@ -83,7 +83,7 @@ def test_a_run_is_pycmas_own_bounded_run():
         {
             "bounds": [0.0, 1.0],
             "maxfevals": 2000,
-            "seed": 12,
+            "seed": 12,  # cmaes() hands pycma its seed + 1
             "verbose": -9,
             "verb_log": 0,
             "tolfun": 1e-7,
