@@ -18,9 +18,9 @@ whether the rows agree to the last bit.
 With ``--fit``, one whole fit instead, ``etid fit --trial <trial> --jobs 1 --force`` in this
 process, with the exact kernels as they are (``generic``) or replaced, for the trial's
 options, by specialised ones (``specialised``; the batch kernels' own bytecode calling the
-specialised single run; compiled before the fit starts, not cached): the fit's wall time,
-the time inside the kernels, and J with the exact RMSE. Run the two side by side on the 2
-cores so that both see the same machine, then compare the fits
+specialised single run; compiled before the fit starts, not cached): printed, the fit's
+wall time, the compile time and the time inside each kernel. Run the two side by side on the
+2 cores so that both see the same machine, then compare the fits' J and exact RMSE
 (``python scripts/compare_fits.py a/<trial>.json b/<trial>.json``). No timing target: it
 measures a lever of the batch's speed (``benchmarks/bench_fit.py``), which the fits do not use
 yet.
