@@ -13,6 +13,7 @@ import logging
 import re
 import shutil
 import subprocess
+import types
 from pathlib import Path
 
 import pytest
@@ -202,6 +203,7 @@ class _Cache:
 class _Kernel:
     def __init__(self, name: str, entries: dict) -> None:
         self.__name__ = name
+        self.py_func = types.SimpleNamespace(__qualname__=name)
         self.signatures: list = []
         self._cache = _Cache(entries)
 
@@ -211,10 +213,12 @@ def test_a_cold_numba_cache_is_announced(caplog: pytest.LogCaptureFixture) -> No
         exact._announce_compile(_Kernel("_cold_kernel", {}))
         exact._announce_compile(_Kernel("_warm_kernel", {"sig": "entry"}))
         exact._announce_compile(_Kernel("_cold_kernel", {}))  # said once
+        exact._announce_compile(_Kernel(f"_run{exact._FOR}0123abcd", {}))
     messages = [r.getMessage() for r in caplog.records]
-    assert len(messages) == 1
+    assert len(messages) == 2
     assert "compiling the exact simulator's cold_kernel kernel with numba" in messages[0]
     assert "/tmp/numba-cache" in messages[0]
+    assert "run kernel for these model options (0123abcd) with numba" in messages[1]
 
 
 def test_fast_environment_and_verbosity(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -159,7 +159,8 @@ def own_events(problem: FitProblem, values: Mapping[str, float], dt: float) -> E
     p = problem.model_vector(values)
     t_start = float(values.get("t_start", 0.0))
     n = int(np.ceil((problem.t[-1] - t_start) / dt)) + 2
-    rows = exact.run(p, problem.model_options, dt, n, np.arange(n, dtype=np.int64))
+    rec = np.arange(n, dtype=np.int64)
+    rows = exact.run(p, problem.model_options, dt, n, rec, specialised=True)
     growing = rows[:, exact.C_MODE] < 2
     growing[0] = False  # the schedule's tip is STUCK from the start
     steps = np.flatnonzero(growing[1:] != growing[:-1]) + 1
@@ -380,7 +381,9 @@ def thresholds_at_events(
     order = np.argsort(rec, kind="stable")
     rows = np.empty((len(rec), exact.N_COLUMNS))
     n = int(max(rec.max(), toggles.max())) + 2
-    rows[order] = exact.run_batch(p[None], mo, dt, n, rec[order][None], toggles[None])[0]
+    rows[order] = exact.run_batch(
+        p[None], mo, dt, n, rec[order][None], toggles[None], specialised=True
+    )[0]
     P_drive, L = rows[: len(toggles), exact.C_P2], rows[: len(toggles), exact.C_L]
     is_go = np.array([k == "go" for k in events.kinds])
     free = [n for n in THRESHOLDS if n in problem.free]

@@ -232,7 +232,14 @@ class ExactObjective:
             r = np.clip((self.schedule.release_s - ts) / self.dt, -1.0, float(steps.max() + 2))
             release = np.rint(r).astype(np.int64)
         rows = exact.run_batch(
-            P, pr.model_options, self.dt, steps[:, -1] + 2, steps, schedules, release
+            P,
+            pr.model_options,
+            self.dt,
+            steps[:, -1] + 2,
+            steps,
+            schedules,
+            release,
+            specialised=True,
         )
         self.nfev += len(P)
         J, nu = profiled_J(pr, rows, self.P_atm, self.fixed)

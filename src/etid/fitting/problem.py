@@ -190,6 +190,7 @@ class FitProblem:
             self.options.dt_exact_s,
             self.n_steps(t_start),
             self.sample_steps(t_start),
+            specialised=True,
         )
 
     def exact_rows_batch(self, P: np.ndarray, t_start: float) -> np.ndarray:
@@ -199,6 +200,7 @@ class FitProblem:
             self.options.dt_exact_s,
             self.n_steps(t_start),
             self.sample_steps(t_start),
+            specialised=True,
         )
 
     def predictions(self, rows: np.ndarray, P_atm: float, nu: Mapping[str, float]) -> dict:

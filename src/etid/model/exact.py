@@ -20,6 +20,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import sys
+import types
 from pathlib import Path
 
 import numba
@@ -289,7 +290,7 @@ def _drop_stale_cache() -> None:
     if not path:
         return
     stamp = Path(path) / "etid-model.sha256"
-    fingerprint = _model_fingerprint()
+    fingerprint = _FINGERPRINT
     try:
         if stamp.read_text() == fingerprint:
             return
@@ -297,13 +298,63 @@ def _drop_stale_cache() -> None:
         pass
     for kernel in (_run, _run_batch, _run_batch_each, _run_serial_each, _transition):
         kernel._cache.flush()
+    for stale in Path(path).glob(f"*{_FOR}*"):  # specialised kernels of older physics
+        stale.unlink(missing_ok=True)
     try:
         stamp.write_text(fingerprint)
     except OSError:
         return
 
 
+_FINGERPRINT = _model_fingerprint()
+_FOR = "_for_options_"
+"""Marks the specialised kernels' names (and their files in numba's cache)."""
 _drop_stale_cache()
+
+
+# ---- kernels specialised to one set of model options --------------------------------------------
+def _run_specialised(p, o, L_tab, R_tab, dt, n, rec, out, toggles, release):
+    """:func:`_run` with the options frozen: ``OPTIONS`` and ``_run_inline`` are globals bound
+    per set of options (:func:`_specialised`); the argument ``o`` is ignored (it is the same)."""
+    frozen = OPTIONS  # noqa: F821
+    return _run_inline(p, frozen, L_tab, R_tab, dt, n, rec, out, toggles, release)  # noqa: F821
+
+
+_SPECIALISED: dict[tuple, tuple] = {}
+
+
+def _specialised(o) -> tuple:
+    """The kernels (single run, serial batch, parallel batch) compiled for the encoded options
+    ``o`` as constants, so that the compiler folds every option's branch: the same code and
+    physics as the generic kernels, about a fifth faster per run, equal to them to rounding
+    (the folded branches contract and hoist a few operations differently). Each is cached on
+    disk under a name holding a digest of the options and of the physics (numba's cache tells
+    functions apart by name only), so it is compiled once per machine per set of options."""
+    key = tuple(o)
+    if key not in _SPECIALISED:
+        digest = hashlib.sha256(f"{key!r} {_FINGERPRINT}".encode()).hexdigest()[:16]
+
+        def jit(f, name: str, g: dict, **flags):
+            copy = types.FunctionType(f.__code__, g, name)
+            copy.__qualname__ = f"{name}{_FOR}{digest}"
+            return numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", **flags)(copy)
+
+        generic = _run.py_func
+        inline = numba.njit(inline="always", fastmath=FASTMATH, error_model="numpy")(
+            types.FunctionType(generic.__code__, generic.__globals__, "_run_inline")
+        )
+        run_one = jit(
+            _run_specialised,
+            "_run",
+            {**globals(), "_run_inline": inline, "OPTIONS": o},
+        )
+        batch = {"_run": run_one}
+        serial = jit(_run_serial_each.py_func, "_run_serial_each", {**globals(), **batch})
+        parallel = jit(
+            _run_batch_each.py_func, "_run_batch_each", {**globals(), **batch}, parallel=True
+        )
+        _SPECIALISED[key] = (run_one, serial, parallel)
+    return _SPECIALISED[key]
 
 
 def run(
@@ -312,15 +363,21 @@ def run(
     dt: float,
     n_steps: int,
     rec_steps: np.ndarray,
+    specialised: bool = False,
 ) -> np.ndarray:
-    """Run one parameter vector (``MODEL_NAMES`` order); rows at the sorted ``rec_steps``."""
+    """Run one parameter vector (``MODEL_NAMES`` order); rows at the sorted ``rec_steps``.
+
+    ``specialised``: with the kernel compiled for these options (:func:`_specialised`; equal to
+    the generic one to rounding, faster, compiled once per machine per set of options)."""
     rec = np.ascontiguousarray(rec_steps, dtype=np.int64)
     out = np.zeros((len(rec), N_COLUMNS))
     L_tab, R_tab = options.radius_arrays()
-    _announce_compile(_run)
-    _run(
+    o = options.encoded()
+    kernel = _specialised(o)[0] if specialised else _run
+    _announce_compile(kernel)
+    kernel(
         np.ascontiguousarray(p, float),
-        options.encoded(),
+        o,
         L_tab,
         R_tab,
         float(dt),
@@ -345,6 +402,7 @@ def run_batch(
     rec_steps: np.ndarray,
     schedules: np.ndarray | None = None,
     release: np.ndarray | None = None,
+    specialised: bool = False,
 ) -> np.ndarray:
     """Run many parameter vectors (rows of ``P``) in parallel: shape (n_sets, n_rec, N_COLUMNS).
 
@@ -355,11 +413,13 @@ def run_batch(
     mode schedule, the steps at which the tip is switched between STUCK (from the start) and
     GROWING regardless of its thresholds (a teacher-forced run, see
     :mod:`etid.fitting.events`), from the step ``release[i]`` on (default 0: throughout;
-    before it the thresholds decide)."""
+    before it the thresholds decide). ``specialised``: as in :func:`run` (the kernels with
+    per-set rows only: one vector of steps is given to every set)."""
     P = np.ascontiguousarray(np.atleast_2d(P), float)
     rec = np.ascontiguousarray(rec_steps, dtype=np.int64)
     L_tab, R_tab = options.radius_arrays()
-    if rec.ndim == 2 or schedules is not None:
+    o = options.encoded()
+    if rec.ndim == 2 or schedules is not None or specialised:
         if rec.ndim == 1:
             rec = np.ascontiguousarray(np.broadcast_to(rec, (P.shape[0], len(rec))))
         if rec.shape[0] != P.shape[0]:
@@ -372,13 +432,17 @@ def run_batch(
         R = np.zeros(P.shape[0], np.int64) if release is None else release
         R = np.ascontiguousarray(np.broadcast_to(R, (P.shape[0],)), dtype=np.int64)
         out = np.zeros((P.shape[0], rec.shape[1], N_COLUMNS))
-        kernel = _run_batch_each if P.shape[0] >= PARALLEL_MIN_SETS else _run_serial_each
+        parallel = P.shape[0] >= PARALLEL_MIN_SETS
+        if specialised:
+            kernel = _specialised(o)[2 if parallel else 1]
+        else:
+            kernel = _run_batch_each if parallel else _run_serial_each
         _announce_compile(kernel)
-        kernel(P, options.encoded(), L_tab, R_tab, float(dt), n, rec, out, T, R)
+        kernel(P, o, L_tab, R_tab, float(dt), n, rec, out, T, R)
         return out
     out = np.zeros((P.shape[0], len(rec), N_COLUMNS))
     _announce_compile(_run_batch)
-    _run_batch(P, options.encoded(), L_tab, R_tab, float(dt), int(n_steps), rec, out)
+    _run_batch(P, o, L_tab, R_tab, float(dt), int(n_steps), rec, out)
     return out
 
 
@@ -398,7 +462,7 @@ _announced: set[str] = set()
 def _announce_compile(kernel) -> None:
     """Say on stderr (log, INFO) that numba compiles a kernel, when its disk cache is cold:
     the first run after an install or a change of the physics waits for it."""
-    name = kernel.__name__
+    name = kernel.py_func.__qualname__
     if name in _announced or kernel.signatures:
         return
     _announced.add(name)
@@ -408,9 +472,11 @@ def _announce_compile(kernel) -> None:
     except Exception:  # numba's cache internals: no message rather than a wrong one
         return
     if cold:
+        base, _, digest = name.partition(_FOR)
         log.info(
-            "compiling the exact simulator's %s kernel with numba (10–20 s, once: it is "
+            "compiling the exact simulator's %s kernel%s with numba (10–20 s, once: it is "
             "cached in %s)",
-            name.lstrip("_"),
+            base.lstrip("_"),
+            f" for these model options ({digest})" if digest else "",
             getattr(cache, "_cache_path", "numba's cache folder"),
         )

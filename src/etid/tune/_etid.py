@@ -425,7 +425,9 @@ class Backend:
         dense = self._dense_steps(n)
         rec = np.concatenate([samples, dense])
         order = np.argsort(rec, kind="stable")
-        rows_sorted = exact.run(p, self.model_options, pr.options.dt_exact_s, n, rec[order])
+        rows_sorted = exact.run(
+            p, self.model_options, pr.options.dt_exact_s, n, rec[order], specialised=True
+        )
         rows = np.empty_like(rows_sorted)
         rows[order] = rows_sorted
         at_samples, dense_rows = rows[: len(samples)], rows[len(samples) :]
