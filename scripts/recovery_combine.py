@@ -41,11 +41,14 @@ v10 = the two-compartment housing-split trials rerun at commit a6afd7e (the mult
 bounds per compartment, the brief-stop events, the best runs refined by their own switching);
 the other trials' fits do not pass through any of these. (Search D of the README.)"""
 N_TRIALS = 30
-RERUN = "recovery_{bounds}_v15.csv"
-"""Every trial rerun at today's search (the CMA-ES runs that continue a search stop once they
-stall, :data:`etid.fitting.cmaes.STALL_J`); its own table is ``recovery_<bounds>_v15.md``,
-written by the benchmark. The reruns before it: at commit 451aafc (the first CMA-ES run of each
-continued forced start at 1 ms, the last search's end-stop start from four seeds),
+RERUN = "recovery_{bounds}_v18.csv"
+"""Every trial rerun at today's code (commit 7bd3eb2: the exact runs on the kernels compiled
+for each trial's model options, equal to the generic kernel's to rounding); its own table is
+``recovery_<bounds>_v18.md``, written by the benchmark. The reruns before it: at commit
+5de2721 (the CMA-ES runs that continue a search stop once they stall,
+:data:`etid.fitting.cmaes.STALL_J`), ``recovery_<bounds>_v15``; at commit 451aafc (the first
+CMA-ES run of each continued forced start at 1 ms, the last search's end-stop start from four
+seeds),
 ``recovery_<bounds>_v14``; at commit 0a54507 (the thresholds read also from the linear reading
 without the crossover lock, the runs' starts in turn from each variant of the events, at least
 three forced starts continued per variant), ``recovery_<bounds>_v12``; at commit 28c058a (the
@@ -60,6 +63,7 @@ HISTORY = {
         ("all rerun (28c058a)", [f"recovery_{bounds}_v11.csv"]),
         ("all rerun (0a54507)", [f"recovery_{bounds}_v12.csv"]),
         ("all rerun (451aafc)", [f"recovery_{bounds}_v14.csv"]),
+        ("all rerun (5de2721)", [f"recovery_{bounds}_v15.csv"]),
         ("all rerun (today)", [RERUN.format(bounds=bounds)]),
     ]
     for bounds in PARTS
@@ -68,8 +72,8 @@ HISTORY = {
 bounds per compartment, the brief-stop events, the own-switching refinement, each rerun on
 the housing-split trials; then all trials at the commit of the per-interval constraint
 Jacobian, at the commit of the threshold reading's linear start, at the commit of the 1 ms
-first forced run and the end-stop seeds, and at today's search), each file run at the commit
-named."""
+first forced run and the end-stop seeds, at the commit of the stall rule, and at today's
+code), each file run at the commit named."""
 
 
 def rows_of(names: list[str]) -> dict[str, pd.Series]:
