@@ -299,7 +299,10 @@ def _drop_stale_cache() -> None:
     for kernel in (_run, _run_batch, _run_batch_each, _run_serial_each, _transition):
         kernel._cache.flush()
     for stale in Path(path).glob(f"*{_FOR}*"):  # specialised kernels of older physics
-        stale.unlink(missing_ok=True)
+        try:
+            stale.unlink(missing_ok=True)
+        except OSError:  # a cache we may not write: numba recompiles under the new names
+            break
     try:
         stamp.write_text(fingerprint)
     except OSError:
