@@ -140,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         "rows identical to the last bit"
         if same
-        else f"rows differ (largest relative difference {diff:.1e}): the runs would change"
+        else f"rows differ from the generic kernel's (largest relative difference {diff:.1e})"
     )
     return 0
 
