@@ -329,7 +329,8 @@ _SPECIALISED: dict[tuple, tuple] = {}
 def _specialised(o) -> tuple:
     """The kernels (single run, serial batch, parallel batch) compiled for the encoded options
     ``o`` as constants, so that the compiler folds every option's branch: the same code and
-    physics as the generic kernels, about a fifth faster per run, equal to them to rounding
+    physics as the generic kernels, a quarter to a third less time per run on the May trials
+    (``benchmarks/probe_kernel_options.py``), equal to them to rounding
     (the folded branches contract and hoist a few operations differently). Each is cached on
     disk under a name holding a digest of the options and of the physics (numba's cache tells
     functions apart by name only), so it is compiled once per machine per set of options."""
