@@ -49,7 +49,7 @@ def parameter_vectors(draw: st.DrawFn) -> np.ndarray:
     return p
 
 
-def _finite_rows_agree(a: np.ndarray, b: np.ndarray) -> None:
+def _rows_agree_to_rounding(a: np.ndarray, b: np.ndarray) -> None:
     np.testing.assert_array_equal(a[:, exact.C_MODE], b[:, exact.C_MODE])
     np.testing.assert_allclose(a, b, rtol=ROUNDING_RTOL, atol=1e-12, equal_nan=True)
 
@@ -62,7 +62,7 @@ def test_specialised_run_equals_the_generic_one_to_rounding(which: str, p: np.nd
     rec = np.arange(0, N_STEPS, 7, dtype=np.int64)
     generic = exact.run(p, options, DT_S, N_STEPS, rec)
     specialised = exact.run(p, options, DT_S, N_STEPS, rec, specialised=True)
-    _finite_rows_agree(specialised, generic)
+    _rows_agree_to_rounding(specialised, generic)
 
 
 @pytest.mark.parametrize("which", OPTION_SETS)
